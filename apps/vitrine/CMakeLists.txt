@@ -1,0 +1,13 @@
+# The one `vitrine` binary. Each cmd_<area>.cc is compiled only when its module exists.
+set(app_sources main.cc)
+set(app_libs vitrine_core CLI11::CLI11)
+file(GLOB cmd_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cc")
+list(APPEND app_sources ${cmd_sources})
+foreach(module IN LISTS VITRINE_MODULES)
+  if(TARGET vitrine_${module} AND NOT module STREQUAL "testing")
+    list(APPEND app_libs vitrine_${module})
+  endif()
+endforeach()
+add_executable(vitrine ${app_sources})
+target_link_libraries(vitrine PRIVATE ${app_libs})
+set_target_properties(vitrine PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}")

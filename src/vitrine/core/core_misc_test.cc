@@ -1,0 +1,121 @@
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <numeric>
+#include <vector>
+
+#include "vitrine/core/error.h"
+#include "vitrine/core/parallel.h"
+#include "vitrine/core/progress.h"
+#include "vitrine/core/stereo_calibration.h"
+#include "vitrine/core/trajectory_io.h"
+#include "vitrine/testing/test_utils.h"
+
+namespace vitrine {
+namespace {
+
+TEST(Progress, EtaFromMeanRate) {
+  EXPECT_DOUBLE_EQ(Progress::EstimateSecondsLeft(25, 100, 10.0), 30.0);
+  EXPECT_LT(Progress::EstimateSecondsLeft(0, 100, 10.0), 0);
+  EXPECT_EQ(Progress::EstimateSecondsLeft(100, 100, 10.0), 0);
+  EXPECT_EQ(Progress::FormatDuration(75), "1m15s");
+  EXPECT_EQ(Progress::FormatDuration(-1), "?");
+}
+
+TEST(Progress, CountsFromManyThreads) {
+  Progress p("test", 1000);
+  ParallelFor(1000, 4, [&](int b, int e) {
+    for (int i = b; i < e; ++i) p.Advance();
+  });
+  EXPECT_EQ(p.done(), 1000u);
+}
+
+TEST(ParallelFor, CoversRangeOnceAndRethrows) {
+  std::vector<int> hits(1003, 0);
+  ParallelFor(1003, 3, [&](int b, int e) {
+    for (int i = b; i < e; ++i) ++hits[i];
+  });
+  EXPECT_EQ(std::accumulate(hits.begin(), hits.end(), 0), 1003);
+  EXPECT_EQ(*std::min_element(hits.begin(), hits.end()), 1);
+  EXPECT_THROW(ParallelFor(10, 2, [](int, int) { throw Error("boom"); }), Error);
+}
+
+TEST(ProblemList, ListsEveryProblem) {
+  ProblemList p("stereo options");
+  p.Require(true, "fine");
+  p.Require(false, "max_disp must be positive");
+  p.Require(false, "block size must be odd");
+  try {
+    p.ThrowIfAny();
+    FAIL();
+  } catch (const OptionsError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("2 problems"), std::string::npos);
+    EXPECT_NE(m.find("max_disp"), std::string::npos);
+    EXPECT_NE(m.find("block size"), std::string::npos);
+  }
+}
+
+TEST(StereoCalibrationIo, RoundTripIsReadableByPlainFileStorage) {
+  testing::TempDir dir;
+  auto c = StereoCalibration::Ideal({640, 480}, 500, 320, 240, 0.12);
+  SaveStereoCalibration(dir / "calib.yaml", c);
+  auto back = LoadStereoCalibration(dir / "calib.yaml");
+  EXPECT_EQ(back.image_size, c.image_size);
+  EXPECT_NEAR(cv::norm(back.K1 - c.K1), 0, 1e-12);
+  EXPECT_NEAR(back.BaselineX(), -0.12, 1e-12);
+  EXPECT_NEAR(back.RectifiedFocal(), 500, 1e-12);
+  cv::FileStorage fs((dir / "calib.yaml").string(), cv::FileStorage::READ);
+  cv::Mat q;
+  fs["Q"] >> q;
+  EXPECT_NEAR(q.at<double>(3, 2), 1 / 0.12, 1e-9);
+}
+
+TEST(StereoCalibrationIo, RejectsMissingNanAndWrongShapes) {
+  testing::TempDir dir;
+  auto expect_error = [&](const std::string& yaml, const std::string& needle) {
+    WriteFileAtomically(dir / "bad.yaml", "%YAML:1.0\n---\n" + yaml);
+    try {
+      LoadStereoCalibration(dir / "bad.yaml");
+      ADD_FAILURE() << "accepted: " << needle;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("bad.yaml"), std::string::npos);
+    }
+  };
+  const std::string K = "!!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [500., 0., 320., 0., 500., 240., 0., 0., 1.]\n";
+  const std::string D = "!!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [0., 0., 0., 0., 0.]\n";
+  const std::string R = "!!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [1., 0., 0., 0., 1., 0., 0., 0., 1.]\n";
+  const std::string T = "!!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [-0.1, 0., 0.]\n";
+  const std::string size = "image_width: 640\nimage_height: 480\n";
+  expect_error(size + "K1: " + K + "D1: " + D + "K2: " + K + "D2: " + D + "R: " + R, "missing field T");
+  expect_error(size + "K1: " + K + "D1: " + D + "K2: " + K + "D2: " + D + "R: " + R +
+                   "T: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [.NaN, 0., 0.]\n",
+               "NaN");
+  expect_error(size + "K1: " + T + "D1: " + D + "K2: " + K + "D2: " + D + "R: " + R + "T: " + T, "K1 must be 3x3");
+  expect_error("K1: " + K, "image_width");
+  WriteFileAtomically(dir / "bad.yaml", "this is : not [ yaml");
+  EXPECT_THROW(LoadStereoCalibration(dir / "bad.yaml"), InputError);
+}
+
+TEST(TrajectoryIo, TumAndKittiRoundTrip) {
+  testing::TempDir dir;
+  Trajectory t;
+  for (int i = 0; i < 3; ++i) {
+    StampedPose p;
+    p.timestamp = 10 + i * 0.1;
+    p.world_from_camera = Eigen::Translation3d(i, 2 * i, -i) * Eigen::AngleAxisd(0.3 * i, Eigen::Vector3d(0, 1, 1).normalized());
+    t.push_back(p);
+  }
+  WriteTumTrajectory(dir / "t.txt", t);
+  WriteKittiTrajectory(dir / "k.txt", t);
+  for (const auto& back : {ReadTumTrajectory(dir / "t.txt"), ReadKittiTrajectory(dir / "k.txt")}) {
+    ASSERT_EQ(back.size(), 3u);
+    for (int i = 0; i < 3; ++i) EXPECT_NEAR((back[i].world_from_camera.matrix() - t[i].world_from_camera.matrix()).norm(), 0, 1e-6);
+  }
+  WriteFileAtomically(dir / "bad.txt", "1 2 3\n");
+  EXPECT_THROW(ReadTumTrajectory(dir / "bad.txt"), InputError);
+}
+
+}  // namespace
+}  // namespace vitrine

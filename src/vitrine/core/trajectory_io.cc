@@ -1,0 +1,100 @@
+#include "vitrine/core/trajectory_io.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <sstream>
+
+#include "vitrine/core/error.h"
+
+namespace vitrine {
+namespace {
+
+template <typename F>
+void ForEachDataLine(const fs::path& path, F&& f) {
+  std::istringstream in(ReadFile(path));
+  std::string line;
+  int number = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    f(line, number);
+  }
+}
+
+std::vector<double> ParseNumbers(const std::string& line, std::size_t expected, const fs::path& path, int number) {
+  std::istringstream ls(line);
+  std::vector<double> v;
+  double x;
+  while (ls >> x) v.push_back(x);
+  if (!ls.eof() || v.size() != expected) {
+    throw InputError(path.string(), fmt::format("line {}: expected {} numbers, found '{}'", number, expected, line));
+  }
+  for (double value : v) {
+    if (!std::isfinite(value)) throw InputError(path.string(), fmt::format("line {}: non-finite value", number));
+  }
+  return v;
+}
+
+}  // namespace
+
+Trajectory ReadTumTrajectory(const fs::path& path) {
+  Trajectory t;
+  ForEachDataLine(path, [&](const std::string& line, int number) {
+    const auto v = ParseNumbers(line, 8, path, number);
+    Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);
+    if (std::abs(q.norm() - 1.0) > 1e-2) {
+      throw InputError(path.string(), fmt::format("line {}: quaternion is not unit length (|q| = {:.4f})", number, q.norm()));
+    }
+    StampedPose p;
+    p.timestamp = v[0];
+    p.world_from_camera.linear() = q.normalized().toRotationMatrix();
+    p.world_from_camera.translation() = Eigen::Vector3d(v[1], v[2], v[3]);
+    t.push_back(p);
+  });
+  return t;
+}
+
+void WriteTumTrajectory(const fs::path& path, const Trajectory& trajectory) {
+  std::string out = "# timestamp tx ty tz qx qy qz qw\n";
+  for (const auto& p : trajectory) {
+    const Eigen::Quaterniond q(p.world_from_camera.linear());
+    const Eigen::Vector3d t = p.world_from_camera.translation();
+    out += fmt::format("{:.6f} {:.9f} {:.9f} {:.9f} {:.9f} {:.9f} {:.9f} {:.9f}\n", p.timestamp, t.x(), t.y(), t.z(), q.x(),
+                       q.y(), q.z(), q.w());
+  }
+  WriteFileAtomically(path, out);
+}
+
+Trajectory ReadKittiTrajectory(const fs::path& path) {
+  Trajectory t;
+  ForEachDataLine(path, [&](const std::string& line, int number) {
+    const auto v = ParseNumbers(line, 12, path, number);
+    StampedPose p;
+    p.timestamp = static_cast<double>(t.size());
+    Eigen::Matrix3d R;
+    R << v[0], v[1], v[2], v[4], v[5], v[6], v[8], v[9], v[10];
+    if ((R * R.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-3) {
+      throw InputError(path.string(), fmt::format("line {}: rotation part is not orthonormal", number));
+    }
+    p.world_from_camera.linear() = R;
+    p.world_from_camera.translation() = Eigen::Vector3d(v[3], v[7], v[11]);
+    t.push_back(p);
+  });
+  return t;
+}
+
+void WriteKittiTrajectory(const fs::path& path, const Trajectory& trajectory) {
+  std::string out;
+  for (const auto& p : trajectory) {
+    const Eigen::Matrix<double, 3, 4> m = p.world_from_camera.matrix().topRows<3>();
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 4; ++c) out += fmt::format("{}{:.9e}", (r == 0 && c == 0) ? "" : " ", m(r, c));
+    }
+    out += "\n";
+  }
+  WriteFileAtomically(path, out);
+}
+
+}  // namespace vitrine

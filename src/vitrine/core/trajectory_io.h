@@ -1,0 +1,24 @@
+#pragma once
+// Camera trajectories in TUM (`t tx ty tz qx qy qz qw`, camera-to-world) and
+// KITTI (12 numbers: row-major 3x4 [R|t], camera-to-world) text formats.
+#include <Eigen/Geometry>
+#include <vector>
+
+#include "vitrine/core/file_util.h"
+
+namespace vitrine {
+
+struct StampedPose {
+  double timestamp = 0;
+  Eigen::Isometry3d world_from_camera = Eigen::Isometry3d::Identity();
+};
+using Trajectory = std::vector<StampedPose>;
+
+// Throws InputError naming the file and line for malformed lines; '#' lines are comments.
+Trajectory ReadTumTrajectory(const fs::path& path);
+void WriteTumTrajectory(const fs::path& path, const Trajectory& trajectory);
+// KITTI files have no timestamps: poses get 0, 1, 2, ... unless `times` is given.
+Trajectory ReadKittiTrajectory(const fs::path& path);
+void WriteKittiTrajectory(const fs::path& path, const Trajectory& trajectory);
+
+}  // namespace vitrine
