@@ -5,6 +5,17 @@
 
 namespace vitrine::app {
 
+// Returns the subcommand `name` of `parent`, creating it on first use, so that
+// several areas can add to one group (e.g. `vitrine eval stereo`, `vitrine eval detect`).
+inline CLI::App* GetOrAddSubcommand(CLI::App& parent, const std::string& name, const std::string& description) {
+  for (CLI::App* sub : parent.get_subcommands({})) {
+    if (sub->get_name() == name) return sub;
+  }
+  CLI::App* sub = parent.add_subcommand(name, description);
+  sub->require_subcommand(1);
+  return sub;
+}
+
 void RegisterDemoCommand(CLI::App& app);
 void RegisterCalibrateCommands(CLI::App& app);  // calibrate, rectify, split
 void RegisterSynthCommand(CLI::App& app);

@@ -1,0 +1,17 @@
+# Every bench/<name>.cc becomes bench_<name>, linked with all module libraries.
+# Google Benchmark is available; plain programs that print a table are fine too.
+find_package(benchmark REQUIRED)
+file(GLOB bench_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*.cc")
+set(bench_libs vitrine_core)
+foreach(module IN LISTS VITRINE_MODULES)
+  if(TARGET vitrine_${module} AND NOT module STREQUAL "testing")
+    list(APPEND bench_libs vitrine_${module})
+  endif()
+endforeach()
+foreach(src IN LISTS bench_sources)
+  get_filename_component(name "${src}" NAME_WE)
+  add_executable(bench_${name} "${src}")
+  target_link_libraries(bench_${name} PRIVATE ${bench_libs} benchmark::benchmark CLI11::CLI11)
+  target_compile_definitions(bench_${name} PRIVATE VITRINE_SHARED_DATA_DEFAULT="${VITRINE_SHARED_DATA_DIR}")
+  set_target_properties(bench_${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bench")
+endforeach()

@@ -1,0 +1,1 @@
+vitrine_add_module(eval DEPS vitrine_core ${OpenCV_LIBS})

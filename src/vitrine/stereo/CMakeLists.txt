@@ -1,0 +1,1 @@
+vitrine_add_module(stereo DEPS vitrine_core ${OpenCV_LIBS})
