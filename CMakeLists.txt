@@ -44,6 +44,8 @@ find_package(fmt REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
+# Found here (not only in the module) so its imported target is visible to apps and benches.
+find_package(Open3D REQUIRED)
 
 if(VITRINE_BUILD_TESTS)
   enable_testing()
@@ -58,6 +60,11 @@ include(cmake/VitrineModule.cmake)
 
 # Modules in dependency order (core <- calib <- stereo <- cloud <- slam; detect/twin apart).
 set(VITRINE_MODULES core testing synth calib stereo eval cloud survey detect pose mapping twin)
+# VITRINE_ONLY_MODULES="core;testing;calib" builds a subset (for working on one area).
+set(VITRINE_ONLY_MODULES "" CACHE STRING "Build only these modules (empty = all)")
+if(VITRINE_ONLY_MODULES)
+  set(VITRINE_MODULES ${VITRINE_ONLY_MODULES})
+endif()
 foreach(module IN LISTS VITRINE_MODULES)
   if(EXISTS "${CMAKE_SOURCE_DIR}/src/vitrine/${module}/CMakeLists.txt")
     add_subdirectory(src/vitrine/${module})

@@ -54,7 +54,7 @@ void Progress::Print(bool final_line) {
   const int decile = static_cast<int>(fraction * 10);
   if (!final_line) {
     if (tty_ && now - last_print_ < std::chrono::milliseconds(100)) return;
-    if (!tty_ && decile == last_decile_) return;  // logs: one line per 10 %
+    if (!tty_ && (decile == last_decile_ || done >= total_)) return;  // logs: one line per 10 %, final by Finish
   }
   last_print_ = now;
   last_decile_ = decile;
