@@ -71,7 +71,10 @@ foreach(module IN LISTS VITRINE_MODULES)
   endif()
 endforeach()
 
-add_subdirectory(apps/vitrine)
-if(VITRINE_BUILD_BENCH AND EXISTS "${CMAKE_SOURCE_DIR}/bench/CMakeLists.txt")
+# The app and benches wire every module together: only built with all modules.
+if(NOT VITRINE_ONLY_MODULES)
+  add_subdirectory(apps/vitrine)
+endif()
+if(NOT VITRINE_ONLY_MODULES AND VITRINE_BUILD_BENCH AND EXISTS "${CMAKE_SOURCE_DIR}/bench/CMakeLists.txt")
   add_subdirectory(bench)
 endif()

@@ -23,6 +23,8 @@ void RegisterStereoCommands(CLI::App& app);     // stereo (+ eval stereo via Reg
 void RegisterEvalCommands(CLI::App& app);       // eval <stereo|detect|...>
 void RegisterCloudCommands(CLI::App& app);      // reconstruct, filter, measure
 void RegisterSurveyCommands(CLI::App& app);     // survey analyze
-void RegisterTwinCommands(CLI::App& app);       // detect, mapping, yaw
+void RegisterTwinCommands(CLI::App& app);       // mapping, yaw, twin
+void RegisterEvalStereoCommand(CLI::App& app);  // eval stereo
+void RegisterDetectCommands(CLI::App& app);     // detect, eval detect, dataset convert|filter
 
 }  // namespace vitrine::app

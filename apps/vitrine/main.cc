@@ -22,6 +22,12 @@ int main(int argc, char** argv) {
   vitrine::app::RegisterDemoCommand(app);
   vitrine::app::RegisterCalibrateCommands(app);
   vitrine::app::RegisterSynthCommand(app);
+  vitrine::app::RegisterCloudCommands(app);
+  vitrine::app::RegisterDetectCommands(app);
+  vitrine::app::RegisterSurveyCommands(app);
+  vitrine::app::RegisterEvalStereoCommand(app);
+  vitrine::app::RegisterStereoCommands(app);
+  vitrine::app::RegisterTwinCommands(app);
   // Other areas add their Register*Command(s) call here.
 
   try {

@@ -1,0 +1,145 @@
+#include "vitrine/cloud/filters.h"
+
+#include <gtest/gtest.h>
+
+#include <open3d/geometry/KDTreeFlann.h>
+#include <open3d/geometry/PointCloud.h>
+#include <random>
+
+#include "vitrine/cloud/spatial_hash.h"
+#include "vitrine/core/error.h"
+
+namespace vitrine::cloud {
+namespace {
+
+// Noisy planes and a sphere (surfaces like a depth camera sees) plus sparse outliers.
+PointCloud SceneCloud(std::size_t n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(0, 1);
+  std::normal_distribution<float> noise(0, 0.002f);
+  PointCloud cloud;
+  for (std::size_t i = 0; i < n; ++i) {
+    const float a = u(rng), b = u(rng);
+    Eigen::Vector3f p;
+    switch (i % 4) {
+      case 0: p = {a * 2, b * 2, 0.5f + noise(rng)}; break;  // floor
+      case 1: p = {a * 2, 0.3f + noise(rng), b}; break;      // wall
+      case 2: {
+        const float th = a * 6.2831853f, ph = std::acos(2 * b - 1);
+        p = Eigen::Vector3f(std::sin(ph) * std::cos(th), std::sin(ph) * std::sin(th), std::cos(ph)) *
+                (0.3f + noise(rng)) + Eigen::Vector3f(1, 1, 1);
+        break;
+      }
+      default: p = {u(rng) * 2.5f - 0.2f, u(rng) * 2.5f - 0.2f, u(rng) * 1.5f}; break;  // clutter/outliers
+    }
+    cloud.points.push_back(p);
+    cloud.colors.push_back({static_cast<std::uint8_t>(rng() % 256), static_cast<std::uint8_t>(rng() % 256),
+                            static_cast<std::uint8_t>(rng() % 256)});
+  }
+  return cloud;
+}
+
+open3d::geometry::PointCloud ToOpen3D(const PointCloud& c) {
+  open3d::geometry::PointCloud o;
+  for (const auto& p : c.points) o.points_.push_back(p.cast<double>());
+  for (const auto& k : c.colors) o.colors_.emplace_back(k.r / 255.0, k.g / 255.0, k.b / 255.0);
+  for (const auto& n : c.normals) o.normals_.push_back(n.cast<double>());
+  return o;
+}
+
+TEST(CellMap, InsertFindEraseGrow) {
+  CellMap map(4);
+  std::mt19937_64 rng(3);
+  std::vector<std::uint64_t> keys;
+  for (int i = 0; i < 5000; ++i) keys.push_back(PackCell(rng() % 2000 - 1000, rng() % 2000 - 1000, rng() % 50));
+  for (std::uint32_t i = 0; i < keys.size(); ++i) map.FindOrInsert(keys[i], i);
+  for (std::uint32_t i = 0; i < keys.size(); ++i) EXPECT_NE(map.Find(keys[i]), CellMap::kNone);
+  for (std::uint32_t i = 0; i < keys.size(); i += 2) map.Erase(keys[i]);
+  for (std::uint32_t i = 1; i < keys.size(); i += 2) EXPECT_NE(map.Find(keys[i]), CellMap::kNone) << i;
+  for (std::uint32_t i = 0; i < keys.size(); i += 2) EXPECT_EQ(map.Find(keys[i]), CellMap::kNone) << i;
+  EXPECT_EQ(UnpackCell(PackCell(-5, 7, -1000000)), Eigen::Vector3i(-5, 7, -1000000));
+}
+
+TEST(VoxelDownsample, SameVoxelsCentroidsAndColoursAsOpen3D) {
+  const PointCloud cloud = SceneCloud(60000, 1);
+  for (double vs : {0.01, 0.037}) {
+    const PointCloud ours = VoxelDownsample(cloud, {vs});
+    const auto theirs = ToOpen3D(cloud).VoxelDownSample(vs);
+    ASSERT_EQ(ours.size(), theirs->points_.size()) << vs;
+    ASSERT_EQ(ours.colors.size(), ours.size());
+    open3d::geometry::KDTreeFlann tree(*theirs);
+    std::vector<int> hit(ours.size(), 0);
+    std::vector<int> idx(1);
+    std::vector<double> d2(1);
+    for (std::size_t i = 0; i < ours.size(); ++i) {
+      ASSERT_EQ(tree.SearchKNN(Eigen::Vector3d(ours.points[i].cast<double>()), 1, idx, d2), 1);
+      ASSERT_LT(std::sqrt(d2[0]), 1e-6) << i;
+      ++hit[idx[0]];
+      const Eigen::Vector3d c = theirs->colors_[idx[0]] * 255.0;
+      EXPECT_LE(std::abs(c.x() - ours.colors[i].r), 0.5 + 1e-6);
+      EXPECT_LE(std::abs(c.y() - ours.colors[i].g), 0.5 + 1e-6);
+      EXPECT_LE(std::abs(c.z() - ours.colors[i].b), 0.5 + 1e-6);
+    }
+    EXPECT_EQ(std::count(hit.begin(), hit.end(), 1), static_cast<long>(hit.size()));  // one-to-one
+  }
+}
+
+TEST(VoxelDownsample, ExactCentroidsOnAKnownGrid) {
+  PointCloud cloud;
+  cloud.points = {{0, 0, 0}, {0.2f, 0.2f, 0.2f}, {1, 1, 1}};
+  cloud.colors = {{0, 0, 0}, {10, 20, 31}, {5, 5, 5}};
+  const PointCloud out = VoxelDownsample(cloud, {1.0});  // origin -0.5: first two share voxel 0
+  ASSERT_EQ(out.size(), 2u);
+  EXPECT_TRUE(out.points[0].isApprox(Eigen::Vector3f(0.1f, 0.1f, 0.1f)));
+  EXPECT_EQ(out.colors[0], (Rgb{5, 10, 16}));
+  EXPECT_EQ(out.points[1], Eigen::Vector3f(1, 1, 1));
+  EXPECT_TRUE(VoxelDownsample(PointCloud{}, {0.1}).empty());
+  EXPECT_THROW(VoxelDownsample(cloud, {0.0}), OptionsError);
+  cloud.points[1].x() = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(VoxelDownsample(cloud, {0.1}), InputError);
+}
+
+TEST(RadiusOutliers, IdenticalKeptSetToOpen3D) {
+  const PointCloud cloud = VoxelDownsample(SceneCloud(80000, 2), {0.01});
+  for (auto [nb, r] : {std::pair{16, 0.05}, std::pair{3, 0.02}, std::pair{1, 0.012}}) {
+    const auto ours = RadiusOutlierInliers(cloud, {r, nb, 2});
+    auto [filtered, theirs] = ToOpen3D(cloud).RemoveRadiusOutliers(nb, r);
+    ASSERT_GT(ours.size(), 0u);
+    ASSERT_LT(ours.size(), cloud.size()) << "test data must contain outliers";
+    ASSERT_EQ(ours.size(), theirs.size()) << nb << " " << r;
+    for (std::size_t i = 0; i < ours.size(); ++i) ASSERT_EQ(ours[i], theirs[i]) << i;
+  }
+  EXPECT_EQ(RemoveRadiusOutliers(cloud, {0.05, 16}).colors.size(), RadiusOutlierInliers(cloud, {0.05, 16}).size());
+}
+
+TEST(Normals, MatchOpen3DAndOrientTowardsViewpoint) {
+  PointCloud cloud = VoxelDownsample(SceneCloud(60000, 3), {0.01});
+  NormalOptions opt;
+  const auto ours = EstimateNormals(cloud, opt);
+  auto o3d = ToOpen3D(cloud);
+  o3d.EstimateNormals(open3d::geometry::KDTreeSearchParamHybrid(opt.radius, opt.max_neighbours));
+  ASSERT_EQ(o3d.normals_.size(), ours.size());
+  std::size_t agree = 0;
+  for (std::size_t i = 0; i < ours.size(); ++i) {
+    EXPECT_NEAR(ours[i].norm(), 1.0, 1e-5);
+    if (std::abs(ours[i].cast<double>().dot(o3d.normals_[i])) > 0.999) ++agree;
+  }
+  // Ties among equidistant 30th neighbours may differ; everything else agrees.
+  EXPECT_GT(agree, ours.size() * 995 / 1000) << agree << " of " << ours.size();
+  // Floor points (z = 0.5, x,y in [0,2]) seen from above get +z normals.
+  opt.orient_towards = Eigen::Vector3f(1, 1, 5);
+  const auto oriented = EstimateNormals(cloud, opt);
+  int floor_points = 0, up = 0;
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const auto& p = cloud.points[i];
+    if (std::abs(p.z() - 0.5f) < 0.004f && p.x() > 0.1f && p.x() < 1.9f && p.y() > 0.4f && p.y() < 0.5f) {
+      ++floor_points;
+      up += oriented[i].z() > 0.95f;
+    }
+  }
+  EXPECT_GT(floor_points, 50);
+  EXPECT_GT(up, floor_points * 9 / 10);
+}
+
+}  // namespace
+}  // namespace vitrine::cloud

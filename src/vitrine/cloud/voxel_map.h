@@ -1,0 +1,96 @@
+#pragma once
+// Incremental point maps with bounded memory: a high-resolution local map around
+// the current keyframe and a low-resolution global map over everything seen.
+//
+// Each map is a hash of voxels holding a running centroid, mean colour and hit /
+// miss counts, so memory grows with the volume observed, never with the number
+// of frames. Moving objects are kept out twice over: pixels under a person mask
+// never enter, and voxels that a later frame sees through (the measured depth
+// along the ray is clearly behind the voxel) collect misses and are removed once
+// misses outweigh hits.
+#include <Eigen/Geometry>
+#include <memory>
+#include <opencv2/core.hpp>
+
+#include "vitrine/cloud/point_cloud.h"
+#include "vitrine/core/camera.h"
+
+namespace vitrine::cloud {
+
+struct VoxelMapOptions {
+  double voxel_size = 0.01;     // metres
+  double free_margin = 0.05;    // a voxel counts as seen free when the depth along its ray is this much farther
+  int min_hits = 1;             // voxels with fewer hits are not output
+  int max_count = 1000;         // hit/miss counts saturate here (keeps old evidence revisable)
+  double miss_ratio = 1.0;      // removed when misses > miss_ratio * hits
+  void Check() const;
+};
+
+class VoxelMap {
+ public:
+  explicit VoxelMap(const VoxelMapOptions& options = {});
+  ~VoxelMap();
+  VoxelMap(VoxelMap&&) noexcept;
+  VoxelMap& operator=(VoxelMap&&) noexcept;
+
+  // Adds world points (with optional colours, same count).
+  void Insert(const std::vector<Eigen::Vector3f>& points, const std::vector<Rgb>& colors);
+  // Free-space test of every voxel against a depth frame (CV_32F metres); voxels
+  // seen through collect a miss, voxels observed at their depth a hit. Pixels
+  // where `mask` is 0 are ignored (a person in front does not make voxels free).
+  // Returns the number of voxels removed.
+  std::size_t CarveFreeSpace(const cv::Mat& depth, const PinholeCamera& camera, const Eigen::Isometry3d& world_from_camera,
+                             const cv::Mat& mask = {});
+  // Drops voxels farther than `radius` from `centre`; returns how many.
+  std::size_t KeepWithin(const Eigen::Vector3f& centre, double radius);
+
+  PointCloud ToPointCloud() const;
+  std::size_t size() const;
+  std::size_t MemoryBytes() const;
+  const VoxelMapOptions& options() const { return options_; }
+
+ private:
+  struct Impl;
+  VoxelMapOptions options_;
+  std::unique_ptr<Impl> impl_;
+};
+
+struct LocalGlobalMapOptions {
+  VoxelMapOptions local{.voxel_size = 0.01};
+  VoxelMapOptions global{.voxel_size = 0.05};
+  double local_radius = 3.0;        // metres around the current keyframe kept at high resolution
+  double keyframe_distance = 0.3;   // a new keyframe when the camera moved this far (metres)
+  double keyframe_angle_deg = 15;   // ... or turned this much
+  double min_depth = 0.1, max_depth = 4.0;
+  int stride = 1;                   // pixel stride of the back-projection
+  bool carve_free_space = true;
+  void Check() const;
+};
+
+struct MapStats {
+  std::size_t frames = 0, keyframes = 0, local_voxels = 0, global_voxels = 0, memory_bytes = 0;
+  std::size_t removed_free = 0;  // voxels removed as seen-through (moving objects)
+};
+
+class LocalGlobalMap {
+ public:
+  explicit LocalGlobalMap(const LocalGlobalMapOptions& options = {});
+
+  // Adds a depth frame (CV_32F metres) with optional colour (8-bit BGR) and person
+  // mask (8-bit, 0 = person / ignore) at a known pose.
+  void AddFrame(const cv::Mat& depth, const cv::Mat& color, const PinholeCamera& camera,
+                const Eigen::Isometry3d& world_from_camera, const cv::Mat& mask = {});
+
+  const VoxelMap& local() const { return local_; }
+  const VoxelMap& global() const { return global_; }
+  const Eigen::Isometry3d& keyframe() const { return keyframe_; }
+  MapStats stats() const;
+
+ private:
+  LocalGlobalMapOptions options_;
+  VoxelMap local_, global_;
+  Eigen::Isometry3d keyframe_ = Eigen::Isometry3d::Identity();
+  MapStats stats_;
+};
+
+}  // namespace vitrine::cloud

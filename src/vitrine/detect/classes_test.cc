@@ -1,0 +1,99 @@
+#include "vitrine/detect/classes.h"
+
+#include <gtest/gtest.h>
+
+#include "vitrine/core/error.h"
+#include "vitrine/core/file_util.h"
+#include "vitrine/testing/test_utils.h"
+
+namespace vitrine::detect {
+namespace {
+
+TEST(Classes, DefaultHasNineOfficeClassesWithMobility) {
+  ClassConfig c = DefaultClassConfig();
+  ASSERT_EQ(c.classes.size(), 9u);
+  EXPECT_EQ(c.Find(1)->mobility, Mobility::kMovable);
+  EXPECT_EQ(c.Find(62)->mobility, Mobility::kMovable);
+  EXPECT_EQ(c.Find(72)->label, "monitor");
+  EXPECT_EQ(c.Find(72)->mobility, Mobility::kPartiallyMovable);
+  EXPECT_EQ(c.Find(76)->mobility, Mobility::kPartiallyMovable);
+  EXPECT_EQ(c.Find(67)->label, "desk");
+  EXPECT_EQ(c.Find(67)->mobility, Mobility::kImmovable);
+  EXPECT_EQ(c.Find(82)->mobility, Mobility::kImmovable);
+  EXPECT_EQ(c.Find(63)->mobility, Mobility::kImmovable);
+  EXPECT_EQ(c.Find(3), nullptr);
+  EXPECT_EQ(c.UpdatePeriod(Mobility::kPartiallyMovable), 300);
+  EXPECT_EQ(c.UpdatePeriod(Mobility::kImmovable), 86400);
+  // Model indices for the COCO-80 order: person 0, chair 56, tv 62, dining table 60 ...
+  auto idx = c.ClassIndices(eval::Coco80Categories());
+  EXPECT_EQ(idx.size(), 9u);
+  EXPECT_EQ(idx[0], 0);
+  EXPECT_EQ(idx[1], 56);
+}
+
+TEST(Classes, YamlAndJsonRoundTrip) {
+  testing::TempDir tmp;
+  ClassConfig c = DefaultClassConfig();
+  c.classes[0].mobility = Mobility::kImmovable;
+  c.partially_movable_period_s = 60;
+  for (const char* name : {"c.yaml", "c.json"}) {
+    SaveClassConfig(tmp / name, c);
+    ClassConfig r = LoadClassConfig(tmp / name);
+    ASSERT_EQ(r.classes.size(), c.classes.size()) << name;
+    for (size_t i = 0; i < c.classes.size(); ++i) {
+      EXPECT_EQ(r.classes[i].category_id, c.classes[i].category_id);
+      EXPECT_EQ(r.classes[i].label, c.classes[i].label);
+      EXPECT_EQ(r.classes[i].mobility, c.classes[i].mobility);
+    }
+    EXPECT_EQ(r.partially_movable_period_s, 60);
+  }
+}
+
+TEST(Classes, HandWrittenYamlWithDarknetNames) {
+  testing::TempDir tmp;
+  WriteFileAtomically(tmp / "c.yaml",
+                      "classes:\n  - { name: diningtable, label: desk, mobility: immovable }\n"
+                      "  - { name: person, mobility: movable }\nupdate_period_s: { movable: 0.5 }\n");
+  ClassConfig r = LoadClassConfig(tmp / "c.yaml");
+  ASSERT_EQ(r.classes.size(), 2u);
+  EXPECT_EQ(r.classes[0].category_id, 67);
+  EXPECT_EQ(r.classes[1].label, "person");
+  EXPECT_EQ(r.movable_period_s, 0.5);
+  EXPECT_EQ(r.immovable_period_s, 86400);
+}
+
+TEST(Classes, ShippedConfigEqualsDefault) {
+  ClassConfig shipped = LoadClassConfig(fs::path(VITRINE_TEST_SOURCE_DIR) / "data/detect/office_classes.yaml");
+  ClassConfig def = DefaultClassConfig();
+  ASSERT_EQ(shipped.classes.size(), def.classes.size());
+  for (size_t i = 0; i < def.classes.size(); ++i) {
+    EXPECT_EQ(shipped.classes[i].category_id, def.classes[i].category_id);
+    EXPECT_EQ(shipped.classes[i].label, def.classes[i].label);
+    EXPECT_EQ(shipped.classes[i].mobility, def.classes[i].mobility);
+  }
+  EXPECT_EQ(shipped.immovable_period_s, def.immovable_period_s);
+}
+
+TEST(Classes, MalformedConfigsNameFileAndProblem) {
+  testing::TempDir tmp;
+  auto expect = [&](const std::string& text, const std::string& needle) {
+    WriteFileAtomically(tmp / "bad.yaml", text);
+    try {
+      LoadClassConfig(tmp / "bad.yaml");
+      ADD_FAILURE() << text;
+    } catch (const InputError& e) {
+      std::string m = e.what();
+      EXPECT_NE(m.find("bad.yaml"), std::string::npos) << m;
+      EXPECT_NE(m.find(needle), std::string::npos) << m;
+    }
+  };
+  expect("classes:\n  - { name: unicorn, mobility: movable }\n", "unicorn");
+  expect("classes:\n  - { name: chair, mobility: flying }\n", "flying");
+  expect("classes:\n  - { name: chair }\n", "no mobility");
+  expect("classes: 3\n", "list");
+  expect("classes:\n  - { name: chair, mobility: movable }\n  - { id: 62, mobility: immovable }\n", "twice");
+  EXPECT_THROW(LoadClassConfig(tmp / "missing.yaml"), InputError);
+}
+
+}  // namespace
+}  // namespace vitrine::detect

@@ -1,0 +1,81 @@
+#pragma once
+// Object detector on OpenCV dnn: Darknet cfg/weights (Yolo-Fastest) and ONNX
+// YOLO exports (v5/v7/v8, decoded by output shape). Plain resize or letterbox,
+// confidence threshold, class-wise NMS, batches, optional test-time flip and tiling.
+#include <filesystem>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "vitrine/detect/yolo_decode.h"
+#include "vitrine/eval/detection_coco.h"
+
+namespace vitrine::detect {
+
+enum class ResizeMode { kAuto, kStretch, kLetterbox };  // auto: stretch for darknet, letterbox for ONNX
+
+struct DetectorOptions {
+  std::filesystem::path darknet_cfg, darknet_weights;  // either these two ...
+  std::filesystem::path onnx;                          // ... or an ONNX model
+  std::filesystem::path names;  // class names, one a line, in output order; empty = the 80 COCO classes
+  cv::Size input_size{0, 0};    // 0 = [net] width/height of the cfg, 640x640 for ONNX
+  ResizeMode resize = ResizeMode::kAuto;
+  OutputLayout layout = OutputLayout::kAuto;
+  float conf_threshold = 0.25f;
+  float nms_threshold = 0.45f;
+  int max_detections = 100;  // per image, after NMS (COCO evaluates at most 100)
+  // Model class indices to keep (empty = all). See ClassConfig::ClassIndices.
+  std::vector<int> keep_classes;
+  // Test-time augmentation: also run on the mirrored image (the two views are merged
+  // by weighted box fusion, score = mean over the views); and/or on an n x n grid of
+  // overlapping tiles besides the full frame (merged by class-wise NMS).
+  bool flip_tta = false;
+  int tiles = 0;
+  double tile_overlap = 0.25;
+  int threads = 0;  // OpenCV threads; 0 = leave OpenCV's setting
+  void Check() const;
+};
+
+struct Detection {
+  cv::Rect2f box;  // x, y, w, h in pixels of the input image (clipped to it)
+  int class_index = 0;
+  int category_id = 0;  // COCO id (or index + 1 for a model with custom names)
+  float score = 0;
+};
+
+class Detector {
+ public:
+  // Loads the model; throws InputError naming the file when it is missing or
+  // cannot be read/parsed, OptionsError for bad options.
+  explicit Detector(const DetectorOptions& options);
+  ~Detector();
+  Detector(Detector&&) noexcept;
+  Detector& operator=(Detector&&) noexcept;
+
+  // Throws InputError for an empty image. Accepts 8-bit gray, BGR or BGRA.
+  std::vector<Detection> Detect(const cv::Mat& image);
+  // One forward pass for the whole batch (same result as Detect on each).
+  std::vector<std::vector<Detection>> DetectBatch(const std::vector<cv::Mat>& images);
+
+  const std::vector<eval::CocoCategory>& classes() const;
+  cv::Size input_size() const;
+  const DetectorOptions& options() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Reads a names file (one class a line). Throws InputError when empty or unreadable.
+std::vector<std::string> ReadClassNames(const std::filesystem::path& path);
+// Categories for model class names: COCO ids where a name (or its Darknet spelling:
+// sofa, tvmonitor, diningtable, pottedplant, motorbike, aeroplane) is a COCO class,
+// else index + 1.
+std::vector<eval::CocoCategory> CategoriesForNames(const std::vector<std::string>& names);
+
+// Draws boxes with "name score" labels, one colour per class.
+cv::Mat DrawDetections(const cv::Mat& image, const std::vector<Detection>& detections,
+                       const std::vector<eval::CocoCategory>& classes);
+
+}  // namespace vitrine::detect
