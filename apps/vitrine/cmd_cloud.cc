@@ -7,7 +7,10 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include <optional>
+
 #include "commands.h"
+#include "vitrine/calib/chessboard.h"
 #include "vitrine/cloud/backproject.h"
 #include "vitrine/cloud/filters.h"
 #include "vitrine/cloud/gltf_io.h"
@@ -252,20 +255,17 @@ void RegisterCloudCommands(CLI::App& app) {
         }
         const StereoCalibration calib = LoadStereoCalibration(a.calib);
         if (!calib.HasRectification() || calib.Q.empty()) throw InputError(a.calib, "has no rectification (Q)");
+        // Corners are found in the raw images (rectification crops boards at the border)
+        // by the calibration module's detector, then mapped into rectified coordinates.
+        const calib::BoardSpec board = calib::ParseBoardSpec(a.board, a.square);
         auto load = [&](const std::string& path, bool right) {
-          cv::Mat img = ReadImage(path, 0);
+          const auto found = calib::DetectChessboard(ReadImage(path, 0), board);
+          if (!found) throw InputError(path, fmt::format("no {}x{} chessboard found", cols, rows));
+          std::vector<cv::Point2f> corners = *found;
           if (a.rectify) {
-            cv::Mat m1, m2, out;
-            cv::initUndistortRectifyMap(right ? calib.K2 : calib.K1, right ? calib.D2 : calib.D1, right ? calib.R2 : calib.R1,
-                                        right ? calib.P2 : calib.P1, img.size(), CV_32FC1, m1, m2);
-            cv::remap(img, out, m1, m2, cv::INTER_LINEAR);
-            img = out;
+            cv::undistortPoints(*found, corners, right ? calib.K2 : calib.K1, right ? calib.D2 : calib.D1,
+                                right ? calib.R2 : calib.R1, right ? calib.P2 : calib.P1);
           }
-          std::vector<cv::Point2f> corners;
-          if (!cv::findChessboardCorners(img, {cols, rows}, corners, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE)) {
-            throw InputError(path, fmt::format("no {}x{} chessboard found", cols, rows));
-          }
-          cv::cornerSubPix(img, corners, {11, 11}, {-1, -1}, {cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 0.01});
           return corners;
         };
         const auto left = load(a.left, false);
