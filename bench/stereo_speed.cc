@@ -147,7 +147,7 @@ int main(int argc, char** argv) {
                 mpix / sgc * 1e3, sg_density);
     for (size_t i = 0; i < opts.size(); ++i) {
       const double w = Median(ours_wall[i]), c = Median(ours_cpu[i]);
-      std::printf("| S-ELAS %s | %d | %.1f | %.1f | %.2f | %.2f | %.2fx faster | %.1f |\n", presets[i].c_str(), threads, w, c,
+      std::printf("| S-ELAS %s | %d | %.1f | %.1f | %.2f | %.2f | %.2fx (>1 = faster than SGBM) | %.1f |\n", presets[i].c_str(), threads, w, c,
                   mpix / w * 1e3, mpix / c * 1e3, sgw / w, density[i]);
       stage_table.emplace_back(presets[i] + ", " + std::to_string(threads) + " thr",
                                std::vector<std::pair<std::string, double>>{});
