@@ -20,20 +20,23 @@ double WrapDeg(double a) {
 
 }  // namespace
 
-const char* MobilityName(Mobility m) {
-  switch (m) {
-    case Mobility::kMovable: return "movable";
-    case Mobility::kPartiallyMovable: return "partially_movable";
-    case Mobility::kImmovable: return "immovable";
+Mobility ParseMobility(const std::string& name) {
+  try {
+    return detect::ParseMobility(name, "mobility");
+  } catch (const InputError& e) {
+    throw OptionsError(e.what());  // a name given as an option, not read from a file
   }
-  return "?";
 }
 
-Mobility ParseMobility(const std::string& name) {
+MobilityConfig::MobilityConfig() : MobilityConfig(FromClassConfig(detect::DefaultClassConfig())) {}
+
+MobilityConfig MobilityConfig::FromClassConfig(const detect::ClassConfig& classes) {
+  MobilityConfig c{Empty{}};
+  for (const auto& k : classes.classes) c.class_mobility[k.name] = k.mobility;
   for (Mobility m : {Mobility::kMovable, Mobility::kPartiallyMovable, Mobility::kImmovable}) {
-    if (name == MobilityName(m)) return m;
+    c.period_s[static_cast<int>(m)] = classes.UpdatePeriod(m);
   }
-  throw OptionsError(fmt::format("unknown mobility '{}' (movable, partially_movable, immovable)", name));
+  return c;
 }
 
 const char* ChangeKindName(TwinChange::Kind k) {
@@ -60,6 +63,8 @@ void MobilityConfig::Check() const {
 
 MobilityConfig LoadMobilityConfig(const fs::path& path) {
   const std::string what = path.string();
+  const std::string ext = path.extension().string();
+  if (ext == ".yaml" || ext == ".yml") return MobilityConfig::FromClassConfig(detect::LoadClassConfig(path));
   MobilityConfig c;
   try {
     const auto j = nlohmann::json::parse(ReadFile(path));

@@ -12,31 +12,39 @@
 #include <vector>
 
 #include "vitrine/core/file_util.h"
+#include "vitrine/detect/classes.h"
 
 namespace vitrine::twin {
 
-enum class Mobility { kMovable = 0, kPartiallyMovable = 1, kImmovable = 2 };
-const char* MobilityName(Mobility m);  // "movable", "partially_movable", "immovable"
+// One mobility vocabulary for the whole object pipeline: the detector's classes of
+// interest carry it, the twin schedules by it.
+using detect::Mobility;
+using detect::MobilityName;
 // Throws OptionsError for an unknown name.
 Mobility ParseMobility(const std::string& name);
 
 struct MobilityConfig {
-  // COCO class names -> mobility (seed B's classes of interest).
-  std::map<std::string, Mobility> class_mobility = {
-      {"person", Mobility::kMovable},        {"chair", Mobility::kMovable},
-      {"keyboard", Mobility::kPartiallyMovable}, {"laptop", Mobility::kPartiallyMovable},
-      {"tv", Mobility::kPartiallyMovable},   {"mouse", Mobility::kPartiallyMovable},
-      {"dining table", Mobility::kImmovable}, {"refrigerator", Mobility::kImmovable},
-      {"couch", Mobility::kImmovable}};
+  // Defaults: detect::DefaultClassConfig() (seed B's classes of interest and periods).
+  MobilityConfig();
+  // COCO class names and periods taken from the detector's class configuration.
+  static MobilityConfig FromClassConfig(const detect::ClassConfig& classes);
+
+  // COCO class names -> mobility.
+  std::map<std::string, Mobility> class_mobility;
   Mobility unknown_class = Mobility::kMovable;  // classes not listed
   // Update period per mobility class, seconds (0: every frame).
-  double period_s[3] = {0.0, 300.0, 86400.0};
+  double period_s[3] = {0.0, 0.0, 0.0};
 
   Mobility MobilityOf(const std::string& object_class) const;
   double Period(Mobility m) const { return period_s[static_cast<int>(m)]; }
   void Check() const;
+
+ private:
+  struct Empty {};
+  explicit MobilityConfig(Empty) {}
 };
-// JSON: {"periods_s": {"movable": 0, "partially_movable": 300, "immovable": 86400},
+// .yaml/.yml: the detector's class configuration (e.g. data/detect/office_classes.yaml).
+// .json: {"periods_s": {"movable": 0, "partially_movable": 300, "immovable": 86400},
 //        "classes": {"person": "movable", ...}, "unknown_class": "movable"}; every key optional,
 // listed classes replace the defaults' entry. Throws InputError naming the file.
 MobilityConfig LoadMobilityConfig(const fs::path& path);

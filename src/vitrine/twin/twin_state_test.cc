@@ -192,3 +192,28 @@ TEST(OfficeSimulation, ScheduleCountsAndStableFurniture) {
 
 }  // namespace
 }  // namespace vitrine::twin
+
+namespace vitrine::twin {
+namespace {
+
+// The twin's schedule and the detector's classes of interest come from one configuration.
+TEST(MobilitySchedule, DefaultsAndYamlComeFromTheDetectorClassConfig) {
+  const detect::ClassConfig classes = detect::DefaultClassConfig();
+  const MobilityConfig defaults;
+  ASSERT_EQ(defaults.class_mobility.size(), classes.classes.size());
+  for (const auto& k : classes.classes) EXPECT_EQ(defaults.MobilityOf(k.name), k.mobility) << k.name;
+  EXPECT_DOUBLE_EQ(defaults.Period(Mobility::kPartiallyMovable), 300);
+  EXPECT_DOUBLE_EQ(defaults.Period(Mobility::kImmovable), 86400);
+
+  testing::TempDir tmp;
+  WriteFileAtomically(tmp / "c.yaml",
+                      "classes:\n  - { name: keyboard, mobility: immovable }\n  - { name: person, mobility: movable }\n"
+                      "update_period_s: { movable: 0, partially_movable: 30, immovable: 600 }\n");
+  const MobilityConfig loaded = LoadMobilityConfig(tmp / "c.yaml");
+  EXPECT_EQ(loaded.MobilityOf("keyboard"), Mobility::kImmovable);
+  EXPECT_EQ(loaded.class_mobility.size(), 2u);
+  EXPECT_DOUBLE_EQ(loaded.Period(Mobility::kImmovable), 600);
+}
+
+}  // namespace
+}  // namespace vitrine::twin
