@@ -394,12 +394,7 @@ TriangleMesh ReadPlyMesh(const fs::path& path) {
 }
 
 PointCloud ReadPly(const fs::path& path) {
-  TriangleMesh mesh = ReadPlyMesh(path);
-  PointCloud cloud;
-  cloud.points = std::move(mesh.vertices);
-  cloud.colors = std::move(mesh.colors);
-  cloud.normals = std::move(mesh.normals);
-  return cloud;
+  return VerticesAsCloud(ReadPlyMesh(path));
 }
 
 }  // namespace vitrine::cloud

@@ -103,4 +103,12 @@ void TriangleMesh::Check(const std::string& what) const {
   }
 }
 
+PointCloud VerticesAsCloud(TriangleMesh mesh) {
+  PointCloud cloud;
+  cloud.points = std::move(mesh.vertices);
+  cloud.colors = std::move(mesh.colors);
+  cloud.normals = std::move(mesh.normals);
+  return cloud;
+}
+
 }  // namespace vitrine::cloud

@@ -57,4 +57,7 @@ struct TriangleMesh {
   void Check(const std::string& what = "mesh") const;
 };
 
+// The mesh's vertices (with their colours and normals) as a point cloud; the triangles are dropped.
+PointCloud VerticesAsCloud(TriangleMesh mesh);
+
 }  // namespace vitrine::cloud

@@ -328,12 +328,7 @@ TriangleMesh TsdfVolume::ExtractMesh() const {
 }
 
 PointCloud TsdfVolume::ExtractPointCloud() const {
-  TriangleMesh mesh = ExtractMesh();
-  PointCloud cloud;
-  cloud.points = std::move(mesh.vertices);
-  cloud.colors = std::move(mesh.colors);
-  cloud.normals = std::move(mesh.normals);
-  return cloud;
+  return VerticesAsCloud(ExtractMesh());
 }
 
 }  // namespace vitrine::cloud
