@@ -1,8 +1,10 @@
-// vitrine mapping synth|tum|fit|eval|predict, vitrine yaw eval|estimate, vitrine twin simulate.
+// vitrine mapping synth|tum|fit|eval|predict, vitrine yaw eval|estimate, vitrine twin simulate|run.
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <chrono>
+#include <optional>
 #include <cmath>
 #include <iostream>
 #include <nlohmann/json.hpp>
@@ -19,6 +21,10 @@
 #include "vitrine/pose/yaw_evaluation.h"
 #include "vitrine/pose/yaw_synthetic.h"
 #include "vitrine/twin/office_simulation.h"
+#include "vitrine/twin/twin_pipeline.h"
+#include "vitrine/pose/plane_camera_io.h"
+#include "vitrine/detect/models.h"
+#include "vitrine/core/progress.h"
 #include "vitrine/twin/twin_sink.h"
 #include "vitrine/twin/twin_state.h"
 
@@ -161,25 +167,6 @@ pose::YawOptions::Segmentation ParseSegmentation(const std::string& s) {
   throw OptionsError(fmt::format("unknown segmentation '{}' (grabcut, otsu, adaptive)", s));
 }
 
-// {"fx","fy","cx","cy","width","height","plane_from_camera": 16 numbers row-major 4x4}.
-pose::PlaneCamera ReadPlaneCamera(const fs::path& path) {
-  pose::PlaneCamera g;
-  try {
-    const auto j = nlohmann::json::parse(ReadFile(path));
-    g.camera = {j.at("fx").get<double>(), j.at("fy").get<double>(), j.at("cx").get<double>(), j.at("cy").get<double>(), j.value("width", 0), j.value("height", 0)};
-    const auto m = j.at("plane_from_camera").get<std::vector<double>>();
-    if (m.size() != 16) throw InputError(path.string(), "plane_from_camera must have 16 numbers (row-major 4x4)");
-    Eigen::Matrix4d t;
-    for (int i = 0; i < 16; ++i) t(i / 4, i % 4) = m[i];
-    g.plane_from_camera.matrix() = t;
-    const Eigen::Matrix3d r = g.plane_from_camera.linear();
-    if ((r.transpose() * r - Eigen::Matrix3d::Identity()).norm() > 1e-3) throw InputError(path.string(), "plane_from_camera's rotation is not orthonormal");
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError(path.string(), fmt::format("malformed plane camera ({})", e.what()));
-  }
-  if (!(g.camera.fx > 0 && g.camera.fy > 0)) throw InputError(path.string(), "focal lengths must be > 0");
-  return g;
-}
 
 void RegisterYaw(CLI::App& app) {
   CLI::App* yaw = GetOrAddSubcommand(app, "yaw", "Yaw of box-like objects (keyboard, laptop, monitor) from detection boxes");
@@ -256,7 +243,7 @@ void RegisterYaw(CLI::App& app) {
       yo->segmentation = ParseSegmentation(*segmentation);
       const cv::Mat img = ReadImage(*image, 1);
       pose::PlaneCamera g;
-      if (!camera->empty()) g = ReadPlaneCamera(*camera);
+      if (!camera->empty()) g = pose::ReadPlaneCamera(*camera);
       const auto r = pose::EstimateYaw(img, cv::Rect2d((*box)[0], (*box)[1], (*box)[2], (*box)[3]), *yo, camera->empty() ? nullptr : &g);
       nlohmann::json j = {{"ok", r.ok}, {"yaw_deg", r.yaw_deg}, {"confidence", r.confidence}, {"rectified", r.rectified}, {"aspect", r.aspect}, {"rectangularity", r.rectangularity}};
       if (!r.ok) j["failure"] = r.failure;
@@ -324,12 +311,175 @@ void RegisterTwin(CLI::App& app) {
   });
 }
 
+void RegisterTwinRun(CLI::App& app) {
+  CLI::App* twin = GetOrAddSubcommand(app, "twin", "Digital-twin state: mobility schedule, tracking, occupancy and asset use");
+  auto* cmd = twin->add_subcommand("run", "Twin update loop: frames -> detect -> yaw -> floor map -> twin state (-> changes.jsonl)");
+  struct Args {
+    std::string source, detector = "auto", cfg, weights, onnx, mapping, plane_camera, class_config, output;
+    std::vector<double> periods;
+    int input_size = 0, annotate_every = 0, max_frames = 0, stride = 1;
+    float conf = 0.25f;
+    double fps = 0;
+    twin::SyntheticOfficeOptions synth;
+    twin::TwinOptions twin;
+  };
+  auto a = std::make_shared<Args>();
+  a->synth.camera.supersample = 1;
+  a->synth.duration_s = 900;
+  a->synth.frame_interval_s = 3;
+  cmd->add_option("--source", a->source, "synth | camera | camera:N | a video file | an image folder or glob")->required();
+  cmd->add_option("--detector", a->detector, "auto | model | truth (truth: the synthetic office's exact boxes; auto: truth for synth, else model)")
+      ->check(CLI::IsMember({"auto", "model", "truth"}))->capture_default_str();
+  cmd->add_option("--model", a->cfg, "Darknet .cfg (default: the shipped Yolo-Fastest 1.1)");
+  cmd->add_option("--weights", a->weights, "Darknet .weights (with --model)");
+  cmd->add_option("--onnx", a->onnx, "ONNX YOLO export");
+  cmd->add_option("--input-size", a->input_size, "Network input side (default: the model's)");
+  cmd->add_option("--conf", a->conf, "Detection confidence threshold")->capture_default_str();
+  cmd->add_option("--mapping", a->mapping, "Image -> floor model JSON (from `vitrine mapping fit`)");
+  cmd->add_option("--plane-camera", a->plane_camera, "Camera w.r.t. the floor (JSON as for `vitrine yaw estimate`); synth has its own");
+  cmd->add_option("--class-config", a->class_config, "Classes of interest, mobility and periods (YAML/JSON, e.g. data/detect/office_classes.yaml)");
+  cmd->add_option("--periods", a->periods, "Update periods movable,partially_movable,immovable (s)")->expected(3)->delimiter(',');
+  cmd->add_option("--fps", a->fps, "Frame rate for images (and videos without timestamps)");
+  cmd->add_option("--stride", a->stride, "Every n-th frame of a video / image list")->capture_default_str();
+  cmd->add_option("--max-frames", a->max_frames, "Stop after this many frames (0: all)")->capture_default_str();
+  cmd->add_option("--duration", a->synth.duration_s, "synth: simulated seconds")->capture_default_str();
+  cmd->add_option("--frame-interval", a->synth.frame_interval_s, "synth: seconds between frames")->capture_default_str();
+  cmd->add_option("--desks", a->synth.world.desks, "synth: desks (keyboard, laptop, chair each)")->capture_default_str();
+  cmd->add_option("--people", a->synth.world.people, "synth: people")->capture_default_str();
+  cmd->add_option("--seed", a->synth.world.seed, "synth: random seed")->capture_default_str();
+  cmd->add_option("--width", a->synth.camera.width, "synth: image width")->capture_default_str();
+  cmd->add_option("--height", a->synth.camera.height, "synth: image height")->capture_default_str();
+  cmd->add_option("--supersample", a->synth.camera.supersample, "synth: K x K samples per pixel")->capture_default_str();
+  cmd->add_option("--match-distance", a->twin.match_distance, "An observation continues an object of its class within this (m)")->capture_default_str();
+  cmd->add_option("--annotate-every", a->annotate_every, "Write every n-th annotated frame to OUTPUT/frames/ (0: only the last)")->capture_default_str();
+  cmd->add_option("-o,--output", a->output, "Folder for changes.jsonl, twin.json, summary.md, annotated.png, floor_plan.png, occupancy.png");
+  cmd->callback([a] {
+    twin::VideoSourceOptions vo;
+    vo.fps = a->fps;
+    vo.stride = a->stride;
+    vo.max_frames = a->max_frames;
+    auto source = twin::OpenFrameSource(a->source, vo, a->synth);
+    const bool synthetic = source->has_truth();
+    const std::string det_mode = a->detector == "auto" ? (synthetic ? "truth" : "model") : a->detector;
+    if (det_mode == "truth" && !synthetic) throw OptionsError("--detector truth needs --source synth (only it has exact boxes)");
+
+    twin::TwinPipelineOptions po;
+    twin::TwinOptions to = a->twin;
+    if (!a->class_config.empty()) {
+      po.classes = detect::LoadClassConfig(a->class_config);
+      to.mobility = twin::MobilityConfig::FromClassConfig(po.classes);
+    }
+    if (!a->periods.empty()) {
+      for (int i = 0; i < 3; ++i) to.mobility.period_s[i] = a->periods[i];
+    }
+    std::unique_ptr<detect::Detector> detector;
+    if (det_mode == "model") {
+      detect::DetectorOptions d;
+      if (!a->onnx.empty()) d.onnx = a->onnx;
+      else if (!a->cfg.empty() || !a->weights.empty()) d.darknet_cfg = a->cfg, d.darknet_weights = a->weights;
+      else d = detect::DefaultModelOptions();
+      d.input_size = {a->input_size, a->input_size};
+      d.conf_threshold = a->conf;
+      d.keep_classes = po.classes.ClassIndices(eval::Coco80Categories());
+      po.min_score = a->conf;
+      detector = std::make_unique<detect::Detector>(d);
+    }
+    std::optional<twin::FloorMapper> mapper;
+    if (!a->mapping.empty()) mapper.emplace(std::shared_ptr<const mapping::MappingModel>(mapping::LoadMappingModel(a->mapping)));
+    else if (!a->plane_camera.empty()) mapper.emplace(pose::ReadPlaneCamera(a->plane_camera));
+    else if (source->floor_camera()) mapper.emplace(*source->floor_camera());
+    else throw OptionsError("give --mapping MODEL.json or --plane-camera CAMERA.json: how image points map to the floor plan");
+
+    // Floor-plan extent: the synthetic room, else grown from what is seen.
+    Eigen::Vector2d lo(0, 0), hi(6, 6);
+    if (synthetic) hi = twin::OfficeWorld(a->synth.world).RoomSize();
+    to.grid_origin = lo;
+    to.grid_cell = 0.2;
+    to.grid_cols = static_cast<int>(std::ceil((hi.x() - lo.x()) / to.grid_cell));
+    to.grid_rows = static_cast<int>(std::ceil((hi.y() - lo.y()) / to.grid_cell));
+    twin::TwinState state(to);
+    twin::JsonLinesSink sink;
+    state.SetSink(&sink);
+    twin::TwinPipeline pipeline(detector.get(), *mapper, state, po);
+    spdlog::info("twin run: {} | detector: {} | floor: {}", source->Describe(),
+                 det_mode == "truth" ? "exact boxes from the renderer" : "model", mapper->Describe());
+
+    fs::path dir;
+    if (!a->output.empty()) {
+      dir = a->output;
+      EnsureDirectory(dir);
+      if (a->annotate_every > 0) EnsureDirectory(dir / "frames");
+    }
+    const std::size_t expected = synthetic ? static_cast<std::size_t>(a->synth.duration_s / a->synth.frame_interval_s) + 1 : 0;
+    Progress progress("twin", expected);
+    int frames = 0, observations = 0;
+    double detect_ms = 0, yaw_ms = 0, map_ms = 0, update_ms = 0, total_s = 0;
+    std::map<std::string, int> changes;
+    twin::FrameReport last;
+    cv::Mat last_image;
+    std::vector<twin::WorldItem> last_world;
+    while (true) {
+      std::optional<twin::Frame> frame = source->Next();
+      if (!frame) break;
+      const auto t1 = std::chrono::steady_clock::now();
+      twin::FrameReport r = pipeline.Process(*frame);
+      total_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+      frames++;
+      observations += static_cast<int>(r.observations.size());
+      detect_ms += r.detect_ms, yaw_ms += r.yaw_ms, map_ms += r.map_ms, update_ms += r.update_ms;
+      for (const auto& c : r.changes) changes[fmt::format("{}:{}", twin::ChangeKindName(c.kind), twin::MobilityName(c.object.mobility))]++;
+      if (!dir.empty() && a->annotate_every > 0 && frame->index % a->annotate_every == 0)
+        WriteImage(dir / "frames" / fmt::format("frame_{:06d}.jpg", frame->index), twin::DrawTwinFrame(frame->image, r, state));
+      last = std::move(r);
+      last_image = frame->image;
+      last_world = frame->world;
+      progress.Advance();
+    }
+    progress.Finish();
+    if (frames == 0) throw InputError(a->source, "no frames");
+
+    std::string text = fmt::format("{} frames, {} observations, {} changes published; per frame: perception + update {:.1f} ms "
+                                   "(detect {:.1f}, yaw {:.1f}, map {:.2f}, update {:.2f})\n\n",
+                                   frames, observations, sink.count(), 1000 * total_s / frames, detect_ms / frames, yaw_ms / frames, map_ms / frames, update_ms / frames);
+    text += "| mobility | period [s] | added | moved | removed |\n|---|---:|---:|---:|---:|\n";
+    for (twin::Mobility m : {twin::Mobility::kMovable, twin::Mobility::kPartiallyMovable, twin::Mobility::kImmovable}) {
+      auto get = [&](const char* kind) {
+        const auto it = changes.find(fmt::format("{}:{}", kind, twin::MobilityName(m)));
+        return it == changes.end() ? 0 : it->second;
+      };
+      text += fmt::format("| {} | {:g} | {} | {} | {} |\n", twin::MobilityName(m), to.mobility.Period(m), get("added"), get("moved"), get("removed"));
+    }
+    if (synthetic) text += "\nTwin vs. the simulated office at the last frame:\n\n" + twin::FormatAccuracyTable(twin::EvaluateAgainstWorld(state, last_world));
+    std::cout << text << std::flush;
+    if (dir.empty()) return;
+    sink.Write(dir / "changes.jsonl");
+    WriteFileAtomically(dir / "twin.json", state.ToJson() + "\n");
+    WriteFileAtomically(dir / "summary.md", text);
+    WriteImage(dir / "last_frame.png", last_image);
+    nlohmann::json seen = nlohmann::json::array();
+    for (const auto& fo : last.observations) {
+      const auto& o = fo.observation;
+      seen.push_back({{"class", o.object_class}, {"box", {fo.box.x, fo.box.y, fo.box.width, fo.box.height}}, {"score", fo.score},
+                      {"x", o.position.x()}, {"y", o.position.y()}, {"yaw_deg", fo.yaw_ok ? nlohmann::json(o.yaw_deg) : nlohmann::json()}});
+    }
+    WriteFileAtomically(dir / "last_observations.json", seen.dump(1) + "\n");
+    WriteImage(dir / "annotated.png", twin::DrawTwinFrame(last_image, last, state));
+    if (!synthetic) {
+      for (const auto& o : state.objects()) lo = lo.cwiseMin(o.position - Eigen::Vector2d::Constant(0.5)), hi = hi.cwiseMax(o.position + Eigen::Vector2d::Constant(0.5));
+    }
+    WriteImage(dir / "floor_plan.png", twin::RenderFloorPlan(state, lo, hi, 80, synthetic ? &last_world : nullptr));
+    WriteImage(dir / "occupancy.png", twin::RenderOccupancy(state.occupancy(), 16));
+    spdlog::info("wrote {}/changes.jsonl, twin.json, summary.md, last_frame.png, annotated.png, floor_plan.png, occupancy.png", dir.string());
+  });
+}
+
 }  // namespace
 
 void RegisterTwinCommands(CLI::App& app) {
   RegisterMapping(app);
   RegisterYaw(app);
   RegisterTwin(app);
+  RegisterTwinRun(app);
 }
 
 }  // namespace vitrine::app

@@ -86,10 +86,17 @@ cv::Mat Segment(const cv::Mat& view, const cv::Mat& roi_mask, const cv::Mat& box
   return fg & roi_mask;
 }
 
+// Where the segmentation is cut by the ROI's edge, the contour follows the ROI, not
+// the object: those straight runs (horizontal in the view for a camera without roll)
+// would outvote the object's own edges. `interior` is the ROI eroded by 2 px.
+bool OnInterior(const cv::Mat& interior, const cv::Point& q) {
+  return q.x >= 0 && q.y >= 0 && q.x < interior.cols && q.y < interior.rows && interior.at<uchar>(q) != 0;
+}
+
 // Direction (unit, view coordinates) shared by the contour points along the
 // rectangle's two long sides: a joint total-least-squares fit of two parallel lines.
 // `axis` in: the side direction to refine (unit); out: the refined direction.
-bool RefineLongAxis(const std::vector<cv::Point>& contour, const cv::RotatedRect& rect, Eigen::Vector2d& axis, double& support) {
+bool RefineLongAxis(const std::vector<cv::Point>& contour, const cv::Mat& interior, double zoom, const cv::RotatedRect& rect, Eigen::Vector2d& axis, double& support) {
   cv::Point2f c[4];
   rect.points(c);
   Eigen::Vector2d p[4];
@@ -102,9 +109,10 @@ bool RefineLongAxis(const std::vector<cv::Point>& contour, const cv::RotatedRect
   if (length < 8) return false;
   for (int pass = 0; pass < 3; ++pass) {
     const Eigen::Vector2d n(-u.y(), u.x());
-    const double tol = pass == 0 ? 3.0 : 1.5;
+    const double tol = pass == 0 ? std::max(3.0, 0.75 * zoom) : std::max(1.5, 0.5 * zoom);
     std::vector<Eigen::Vector2d> sets[2];
     for (const auto& q : contour) {
+      if (!OnInterior(interior, q)) continue;
       const Eigen::Vector2d x(q.x, q.y);
       for (int s = 0; s < 2; ++s) {
         const double t = (x - side_origin[s]).dot(u) / length;
@@ -148,9 +156,10 @@ bool RefineLongAxis(const std::vector<cv::Point>& contour, const cv::RotatedRect
 // silhouette is smeared away from the camera. Length-weighted, 1-degree bins.
 // `axis` in: the minimum-area rectangle's long side, kept (and refined) when its
 // edges carry at least half the peak's weight; out: the chosen direction.
-bool DominantHorizontalAxis(const std::vector<cv::Point>& contour, const Eigen::Vector2d& foot, Eigen::Vector2d& axis) {
+bool DominantHorizontalAxis(const std::vector<cv::Point>& contour, const cv::Mat& interior, double zoom, const Eigen::Vector2d& foot, Eigen::Vector2d& axis) {
   std::vector<cv::Point> poly;
-  cv::approxPolyDP(contour, poly, 1.5, true);
+  // An upsampled view turns image pixel rows into stair steps; simplify across them.
+  cv::approxPolyDP(contour, poly, std::max(1.5, 0.75 * zoom), true);
   if (poly.size() < 3) return false;
   constexpr int kBins = 180;
   std::vector<double> hist(kBins, 0.0);
@@ -160,7 +169,8 @@ bool DominantHorizontalAxis(const std::vector<cv::Point>& contour, const Eigen::
     const Eigen::Vector2d a(poly[i].x, poly[i].y), b(poly[(i + 1) % poly.size()].x, poly[(i + 1) % poly.size()].y);
     const Eigen::Vector2d e = b - a;
     const double len = e.norm();
-    if (len < 4) continue;
+    if (len < std::max(4.0, 1.5 * zoom)) continue;
+    if (!OnInterior(interior, poly[i]) || !OnInterior(interior, poly[(i + 1) % poly.size()])) continue;
     const Eigen::Vector2d to_foot = foot - 0.5 * (a + b);
     if (to_foot.norm() > 1e-9 && std::abs(e.x() * to_foot.y() - e.y() * to_foot.x()) / (len * to_foot.norm()) < sin_radial) continue;
     double deg = std::atan2(e.y(), e.x()) * kRadToDeg;
@@ -183,7 +193,8 @@ bool DominantHorizontalAxis(const std::vector<cv::Point>& contour, const Eigen::
     const Eigen::Vector2d a(poly[i].x, poly[i].y), b(poly[(i + 1) % poly.size()].x, poly[(i + 1) % poly.size()].y);
     const Eigen::Vector2d e = b - a;
     const double len = e.norm();
-    if (len < 4) continue;
+    if (len < std::max(4.0, 1.5 * zoom)) continue;
+    if (!OnInterior(interior, poly[i]) || !OnInterior(interior, poly[(i + 1) % poly.size()])) continue;
     const double deg = std::fmod(std::atan2(e.y(), e.x()) * kRadToDeg + 360.0, 180.0);
     double d = std::abs(deg - (peak + 0.5));
     d = std::min(d, 180 - d);
@@ -355,12 +366,16 @@ YawResult EstimateYaw(const cv::Mat& image_in, const cv::Rect2d& box, const YawO
   Eigen::Vector2d axis = (e1.norm() >= e2.norm() ? e1 : e2).normalized();  // view coordinates, y down
   const Eigen::Vector2d rect_axis = axis;
   cv::RotatedRect refine_rect = r.rect;
+  cv::Mat interior;
+  cv::erode(roi_mask, interior, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(5, 5)), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
+  // View pixels per image pixel (the rectified view of a small box is upsampled).
+  const double zoom = std::sqrt(std::max(1.0, static_cast<double>(cv::countNonZero(roi_mask))) / std::max(1.0, roi.area()));
   if (geometry && o.refine) {
     // The camera's foot point in view pixels (see DominantHorizontalAxis).
     const Eigen::Vector3d cam = geometry->plane_from_camera.translation();
     const Eigen::Vector3d foot_view = view_to_plane_inverse * Eigen::Vector3d(cam.x(), cam.y(), 1.0);
     Eigen::Vector2d horizontal = axis;
-    if (DominantHorizontalAxis(contour, foot_view.hnormalized(), horizontal)) {
+    if (DominantHorizontalAxis(contour, interior, zoom, foot_view.hnormalized(), horizontal)) {
       axis = horizontal;
       refine_rect = AlignedRect(contour, horizontal);
     }
@@ -368,7 +383,7 @@ YawResult EstimateYaw(const cv::Mat& image_in, const cv::Rect2d& box, const YawO
   double support = 0;
   if (o.refine) {
     Eigen::Vector2d refined = axis;
-    if (RefineLongAxis(contour, refine_rect, refined, support)) {
+    if (RefineLongAxis(contour, interior, zoom, refine_rect, refined, support)) {
       const double diff = std::acos(std::min(1.0, std::abs(refined.dot(axis)))) * kRadToDeg;
       if (diff <= o.refine_window_deg) axis = refined;
     }

@@ -166,6 +166,12 @@ void AddWalkingPerson(Scene& scene, double time_s, double speed) {
   fwd.z() = 0;
   fwd.normalize();
   if (back) fwd = -fwd;
+  AddPerson(scene, pos, fwd, 2 * M_PI * speed * time_s / 1.4, kPersonObjectId);  // one gait cycle per 1.4 m
+}
+
+void AddPerson(Scene& scene, const Vector3d& pos, const Vector3d& heading, double gait_phase, int object_id) {
+  Vector3d fwd(heading.x(), heading.y(), 0);
+  fwd = fwd.norm() > 1e-9 ? fwd.normalized() : Vector3d::UnitX();
   const Vector3d up = Vector3d::UnitZ(), left = up.cross(fwd);
   Matrix3d body;
   body.col(0) = fwd;
@@ -177,8 +183,7 @@ void AddWalkingPerson(Scene& scene, double time_s, double speed) {
   Material trousers{Pattern::kNoise, {0.15, 0.2, 0.35}, {0.1, 0.12, 0.22}, 25, 1, 903};
   const int m_skin = scene.AddMaterial(skin), m_shirt = scene.AddMaterial(shirt), m_trousers = scene.AddMaterial(trousers);
 
-  const double phase = 2 * M_PI * speed * time_s / 1.4;  // one gait cycle per 1.4 m
-  const double swing = 0.42 * std::sin(phase);
+  const double swing = 0.42 * std::sin(gait_phase);
   auto limb = [&](const Vector3d& joint, double angle, double length, double r_joint, double r_end, int mat) {
     const Vector3d down = body * Vector3d(std::sin(angle), 0, -std::cos(angle));
     Primitive p;
@@ -187,7 +192,7 @@ void AddWalkingPerson(Scene& scene, double time_s, double speed) {
     p.position = joint + down * (length / 2);
     p.size = {r_end, r_joint, length / 2};
     p.material = mat;
-    p.object_id = kPersonObjectId;
+    p.object_id = object_id;
     scene.Add(p);
   };
   const Vector3d base(pos.x(), pos.y(), 0);
@@ -201,7 +206,7 @@ void AddWalkingPerson(Scene& scene, double time_s, double speed) {
   torso.position = base + Vector3d(0, 0, 1.2);
   torso.size = {0.11, 0.2, 0.29};
   torso.material = m_shirt;
-  torso.object_id = kPersonObjectId;
+  torso.object_id = object_id;
   scene.Add(torso);
   Primitive neck = torso;
   neck.shape = Shape::kFrustum;

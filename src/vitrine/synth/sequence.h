@@ -56,6 +56,10 @@ Trajectory MakeTrajectory(const Scene& scene, const SequenceOptions& options);
 // Adds the walking person (object id kPersonObjectId) at time `time_s`: walks back and
 // forth along scene.person_path at `speed`, legs and arms swinging.
 void AddWalkingPerson(Scene& scene, double time_s, double speed);
+// Adds a person (about 1.8 m tall) standing on the floor at `position` (z ignored), facing
+// `heading` (horizontal part used), legs and arms at `gait_phase` (radians, 0: upright),
+// all primitives labelled `object_id`.
+void AddPerson(Scene& scene, const Eigen::Vector3d& position, const Eigen::Vector3d& heading, double gait_phase, int object_id);
 
 struct SequenceFrame {
   double timestamp = 0;
