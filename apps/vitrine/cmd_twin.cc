@@ -456,11 +456,17 @@ void RegisterTwinRun(CLI::App& app) {
     WriteFileAtomically(dir / "twin.json", state.ToJson() + "\n");
     WriteFileAtomically(dir / "summary.md", text);
     WriteImage(dir / "last_frame.png", last_image);
+    if (mapper->has_geometry()) pose::WritePlaneCamera(dir / "floor_camera.json", mapper->geometry());
     nlohmann::json seen = nlohmann::json::array();
     for (const auto& fo : last.observations) {
       const auto& o = fo.observation;
-      seen.push_back({{"class", o.object_class}, {"box", {fo.box.x, fo.box.y, fo.box.width, fo.box.height}}, {"score", fo.score},
-                      {"x", o.position.x()}, {"y", o.position.y()}, {"yaw_deg", fo.yaw_ok ? nlohmann::json(o.yaw_deg) : nlohmann::json()}});
+      nlohmann::json j = {{"class", o.object_class}, {"box", {fo.box.x, fo.box.y, fo.box.width, fo.box.height}}, {"score", fo.score},
+                          {"x", o.position.x()}, {"y", o.position.y()}, {"yaw_deg", fo.yaw_ok ? nlohmann::json(o.yaw_deg) : nlohmann::json()}};
+      for (const auto& w : last_world) {
+        if (fo.truth_id != 0 && w.id == fo.truth_id)
+          j["truth"] = {{"id", w.id}, {"x", w.position.x()}, {"y", w.position.y()}, {"yaw_deg", std::isfinite(w.yaw_deg) ? nlohmann::json(w.yaw_deg) : nlohmann::json()}};
+      }
+      seen.push_back(j);
     }
     WriteFileAtomically(dir / "last_observations.json", seen.dump(1) + "\n");
     WriteImage(dir / "annotated.png", twin::DrawTwinFrame(last_image, last, state));

@@ -57,7 +57,13 @@ cv::Mat Segment(const cv::Mat& view, const cv::Mat& roi_mask, const cv::Mat& box
       cv::rectangle(gc, cv::Rect(0, 0, gc.cols, gc.rows), cv::Scalar(cv::GC_BGD), 1);
     }
     cv::Mat bgd, fgd;
+    // GrabCut seeds its colour models with k-means on the thread's default RNG: without a
+    // reset the result depends on what ran before on this thread (a different yaw for the
+    // same box in a pipeline and in a single call). The state is restored afterwards.
+    const std::uint64_t saved = cv::theRNG().state;
+    cv::theRNG().state = 0x5eed5eedULL;
     cv::grabCut(view, gc, cv::Rect(), bgd, fgd, o.grabcut_iterations, cv::GC_INIT_WITH_MASK);
+    cv::theRNG().state = saved;
     fg = (gc == cv::GC_FGD) | (gc == cv::GC_PR_FGD);
   } else {
     cv::Mat grey;
@@ -244,6 +250,7 @@ void YawOptions::Check() const {
   p.Require(morph_radius >= 0, "morphology radius must be >= 0");
   p.Require(rectified_size >= 32 && rectified_size <= 2048, "rectified size must be in 32..2048");
   p.Require(refine_window_deg > 0 && refine_window_deg < 45, "refine window must be in (0, 45) degrees");
+  p.Require(flat_rectangularity > 0 && flat_rectangularity <= 1.01, "flat rectangularity must be in (0, 1]");
   p.ThrowIfAny();
 }
 
@@ -370,7 +377,15 @@ YawResult EstimateYaw(const cv::Mat& image_in, const cv::Rect2d& box, const YawO
   cv::erode(roi_mask, interior, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(5, 5)), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
   // View pixels per image pixel (the rectified view of a small box is upsampled).
   const double zoom = std::sqrt(std::max(1.0, static_cast<double>(cv::countNonZero(roi_mask))) / std::max(1.0, roi.area()));
-  if (geometry && o.refine) {
+  // A flat object (keyboard, closed laptop) fills its rectangle in the top-down view and the
+  // long side is its axis; only smeared silhouettes of tall objects (monitors) need the
+  // dominant horizontal edge, which for a near-square flat object may be its short side.
+  // Auto: a box under ~12 px on a side has too few edge pixels to tell a smeared silhouette
+  // from a blocky one; its rectangle is the better guess.
+  const bool resolvable = std::min(b.width, b.height) >= 12;
+  const bool tall = o.shape == YawOptions::Shape::kTall ||
+                    (o.shape == YawOptions::Shape::kAuto && resolvable && r.rectangularity < o.flat_rectangularity);
+  if (geometry && o.refine && tall) {
     // The camera's foot point in view pixels (see DominantHorizontalAxis).
     const Eigen::Vector3d cam = geometry->plane_from_camera.translation();
     const Eigen::Vector3d foot_view = view_to_plane_inverse * Eigen::Vector3d(cam.x(), cam.y(), 1.0);

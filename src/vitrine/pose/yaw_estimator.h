@@ -38,6 +38,13 @@ struct YawOptions {
   int morph_radius = 2;         // close then open, elliptic kernel, px (in the ROI view)
   int rectified_size = 220;     // longest side of the top-down ROI view, px
   double refine_window_deg = 10;  // contour edges within this of the rectangle's long side refine it
+  // With geometry, how the axis is found: flat objects (keyboard, closed laptop, mouse) by
+  // the rectangle's long side; tall ones (monitor) by the dominant horizontal edge direction
+  // of their smeared top-down silhouette; auto: flat when the contour fills at least
+  // `flat_rectangularity` of its rectangle.
+  enum class Shape { kAuto, kFlat, kTall };
+  Shape shape = Shape::kAuto;
+  double flat_rectangularity = 0.88;
   bool refine = true;
   void Check() const;
 };

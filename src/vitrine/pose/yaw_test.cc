@@ -86,3 +86,22 @@ TEST(YawEstimator, AngleDifferenceWraps) {
 
 }  // namespace
 }  // namespace vitrine::pose
+
+namespace vitrine::pose {
+namespace {
+
+// GrabCut draws from OpenCV's thread RNG; the estimate must not depend on what used it before.
+TEST(YawEstimator, IndependentOfTheRngStateLeftByEarlierCalls) {
+  const YawScene scene = RenderYawScene(YawSceneOptions{}, 3);
+  const YawResult first = EstimateYaw(scene.image, scene.box, {}, &scene.geometry);
+  cv::theRNG().state = 987654321ULL;
+  cv::Mat noise(50, 50, CV_32F);
+  cv::randu(noise, 0, 1);
+  const YawResult second = EstimateYaw(scene.image, scene.box, {}, &scene.geometry);
+  ASSERT_TRUE(first.ok && second.ok);
+  EXPECT_EQ(first.yaw_deg, second.yaw_deg);
+  EXPECT_EQ(cv::countNonZero(first.mask != second.mask), 0);
+}
+
+}  // namespace
+}  // namespace vitrine::pose

@@ -46,10 +46,10 @@ std::map<std::string, Placement> DefaultPlacements() {
       {"dining table", {A::kBottomCenter, 0.0, 0.4, false}},
       {"couch", {A::kBottomCenter, 0.0, 0.45, false}},
       {"refrigerator", {A::kBottomCenter, 0.0, 0.35, false}},
-      {"tv", {A::kBottomCenter, 0.75, 0.1, true}},
-      {"laptop", {A::kBottomCenter, 0.75, 0.11, true}},
-      {"keyboard", {A::kCenter, 0.75, 0.0, true}},
-      {"mouse", {A::kCenter, 0.75, 0.0, true}},
+      {"tv", {A::kBottomCenter, 0.75, 0.1, true, pose::YawOptions::Shape::kTall}},
+      {"laptop", {A::kBottomCenter, 0.75, 0.11, true, pose::YawOptions::Shape::kAuto}},  // open or closed
+      {"keyboard", {A::kCenter, 0.75, 0.0, true, pose::YawOptions::Shape::kFlat}},
+      {"mouse", {A::kCenter, 0.75, 0.0, true, pose::YawOptions::Shape::kFlat}},
   };
 }
 
@@ -156,7 +156,9 @@ FrameReport TwinPipeline::Process(const Frame& frame) {
         support = mapper_.geometry();
         support.plane_from_camera.pretranslate(Eigen::Vector3d(0, 0, -placement.support_height));
       }
-      const pose::YawResult y = pose::EstimateYaw(frame.image, cv::Rect2d(b.box), options_.yaw, mapper_.has_geometry() ? &support : nullptr);
+      pose::YawOptions yo = options_.yaw;
+      yo.shape = placement.yaw_shape;
+      const pose::YawResult y = pose::EstimateYaw(frame.image, cv::Rect2d(b.box), yo, mapper_.has_geometry() ? &support : nullptr);
       report.yaw_ms += MsSince(t2);
       if (y.ok) {
         fo.yaw_ok = true;

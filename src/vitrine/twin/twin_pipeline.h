@@ -31,6 +31,7 @@ struct Placement {
   double support_height = 0;
   double footprint_radius = 0;
   bool estimate_yaw = false;
+  pose::YawOptions::Shape yaw_shape = pose::YawOptions::Shape::kAuto;
 };
 // person, chair, desk, couch, refrigerator on the floor; monitor, laptop on desks
 // (0.75 m); keyboard and mouse lying on desks. Yaw for keyboard, laptop, tv, mouse.

@@ -156,6 +156,8 @@ TEST(TwinPipeline, SyntheticOfficeWithExactBoxesBuildsTheTwin) {
   EXPECT_GE(by["keyboard"].matched, 1);
   EXPECT_LT(by["keyboard"].mean_error_m, 0.1);
   EXPECT_LT(by["keyboard"].mean_yaw_error_deg, 3.0);
+  EXPECT_GE(by["laptop"].matched, 2);
+  EXPECT_LT(by["laptop"].mean_yaw_error_deg, 5.0);
   const cv::Mat plan = RenderFloorPlan(state, {0, 0}, world.empty() ? Eigen::Vector2d(6, 6) : OfficeWorld().RoomSize(), 40, &world);
   EXPECT_FALSE(plan.empty());
 }
