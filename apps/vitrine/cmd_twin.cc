@@ -98,10 +98,20 @@ void RegisterMapping(CLI::App& app) {
     auto csv = std::make_shared<std::string>();
     auto out = std::make_shared<std::string>();
     cmd->add_option("--model", *name, "poly1 poly2 poly3 svr_rbf svr_poly mlp homography")->capture_default_str();
-    cmd->add_option("--csv", *csv, "Correspondences (u,v,X,Y)")->required();
+    auto camera = std::make_shared<std::string>();
+    cmd->add_option("--csv", *csv, "Correspondences (u,v,X,Y)");
+    cmd->add_option("--plane-camera", *camera, "Instead of --csv: the calibrated homography from the camera w.r.t. the floor (JSON)");
     cmd->add_option("-o,--output", *out, "Model JSON to write")->required();
     add_model_options(cmd);
-    cmd->callback([name, csv, out, model_options] {
+    cmd->callback([name, csv, out, model_options, camera] {
+      if (csv->empty() == camera->empty()) throw OptionsError("give either --csv (fit on correspondences) or --plane-camera (calibrated homography)");
+      if (!camera->empty()) {
+        if (*name != "homography") throw OptionsError("--plane-camera gives a homography: use --model homography");
+        const pose::PlaneCamera g = pose::ReadPlaneCamera(*camera);
+        mapping::HomographyFromCamera(g.camera, g.plane_from_camera)->Save(*out);
+        spdlog::info("calibrated homography from {} -> {}", *camera, *out);
+        return;
+      }
       const auto data = mapping::ReadCorrespondencesCsv(*csv);
       auto model = mapping::CreateMappingModel(*name, *model_options);
       model->Fit(data);
@@ -141,6 +151,7 @@ void RegisterMapping(CLI::App& app) {
     cmd->add_option("--models", *models, "Comma-separated model names or 'all'")->capture_default_str();
     cmd->add_option("--folds", cv->folds, "Cross-validation folds")->capture_default_str();
     cmd->add_option("--seed", cv->seed, "Fold shuffling seed")->capture_default_str();
+    cmd->add_option("--train-size", cv->max_train, "Train each fold on only N rows (a handful of floor markers); 0: all")->capture_default_str();
     cmd->add_option("--plot", *plot, "Scatter plots (predicted vs true on the floor plan), PNG");
     cmd->add_option("--table", *table, "Also write the Markdown table here");
     cmd->add_option("--unit", *unit, "Floor unit shown in the table")->capture_default_str();

@@ -55,6 +55,7 @@ MappingErrorStats ComputeErrorStats(const Correspondences& data, const std::vect
 void CrossValidationOptions::Check() const {
   ProblemList p("cross-validation options");
   p.Require(folds >= 2, fmt::format("folds must be >= 2 (got {})", folds));
+  p.Require(max_train >= 0, "max train rows must be >= 0 (0: all)");
   p.ThrowIfAny();
 }
 
@@ -80,10 +81,10 @@ std::vector<ModelScore> CrossValidate(const Correspondences& data, const std::ve
     for (int f = 0; f < options.folds; ++f) {
       Correspondences train;
       std::vector<int> test;
-      for (std::size_t i = 0; i < data.size(); ++i) {
+      for (int i : order) {  // shuffled order, so a training subset is a random one
         if (fold_of[i] == f) {
-          test.push_back(static_cast<int>(i));
-        } else {
+          test.push_back(i);
+        } else if (options.max_train <= 0 || static_cast<int>(train.size()) < options.max_train) {
           train.push_back(data[i]);
         }
       }

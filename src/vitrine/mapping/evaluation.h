@@ -20,6 +20,9 @@ MappingErrorStats ComputeErrorStats(const Correspondences& data, const std::vect
 struct CrossValidationOptions {
   int folds = 5;
   unsigned seed = 1;  // shuffles the rows before cutting folds
+  // > 0: each fold trains on only this many of its training rows (in shuffled order),
+  // e.g. the dozen floor markers a site calibration measures; tests on the whole held-out fold.
+  int max_train = 0;
   void Check() const;
 };
 

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
+#include <nlohmann/json.hpp>
 #include <stdexcept>
 
 #include "vitrine/core/error.h"
@@ -81,3 +82,32 @@ class HomographyModel final : public MappingModel {
 std::unique_ptr<MappingModel> MakeHomographyModel(const HomographyOptions& options) { return std::make_unique<HomographyModel>(options); }
 
 }  // namespace vitrine::mapping::internal
+
+namespace vitrine::mapping {
+
+std::unique_ptr<MappingModel> HomographyFromCamera(const PinholeCamera& camera, const Eigen::Isometry3d& floor_from_camera) {
+  camera.Check("camera");
+  // Pixel ~ K [r1 r2 t] (X, Y, 1) for floor points, with [R t] = camera_from_floor.
+  const Eigen::Isometry3d cf = floor_from_camera.inverse();
+  Eigen::Matrix3d k;
+  k << camera.fx, 0, camera.cx, 0, camera.fy, camera.cy, 0, 0, 1;
+  Eigen::Matrix3d image_from_floor;
+  image_from_floor << cf.linear().col(0), cf.linear().col(1), cf.translation();
+  image_from_floor = k * image_from_floor;
+  if (std::abs(image_from_floor.determinant()) < 1e-12 * std::pow(image_from_floor.norm(), 3))
+    throw InputError("camera", "the camera lies in the floor plane: no homography");
+  Eigen::Matrix3d h = image_from_floor.inverse();
+  h /= h.norm();
+  nlohmann::json j;
+  std::vector<double> v(9);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) v[3 * r + c] = h(r, c);
+  j["H"] = v;
+  j["ransac_threshold"] = HomographyOptions{}.ransac_threshold;
+  j["inliers"] = 0;
+  auto model = internal::MakeHomographyModel({});
+  model->FromJson(j, "camera");
+  return model;
+}
+
+}  // namespace vitrine::mapping

@@ -2,11 +2,13 @@
 // One interface for every image -> floor mapping model: Fit on correspondences,
 // Predict (u, v) -> (X, Y), Save / Load as JSON files.
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <memory>
 #include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
 
+#include "vitrine/core/camera.h"
 #include "vitrine/core/file_util.h"
 #include "vitrine/mapping/correspondence.h"
 
@@ -81,6 +83,11 @@ struct MappingModelOptions {
 std::vector<std::string> MappingModelNames();
 // Throws OptionsError for an unknown name.
 std::unique_ptr<MappingModel> CreateMappingModel(const std::string& name, const MappingModelOptions& options = {});
+// The calibrated homography: image -> floor (Z = 0) from the camera's intrinsics and its
+// pose w.r.t. the floor (floor frame Z up, camera above it), no correspondences needed.
+// Throws InputError (named "camera") when the floor plane passes through the camera.
+std::unique_ptr<MappingModel> HomographyFromCamera(const PinholeCamera& camera, const Eigen::Isometry3d& floor_from_camera);
+
 // Reads a file written by Save; throws InputError naming it when it is malformed.
 std::unique_ptr<MappingModel> LoadMappingModel(const fs::path& path);
 

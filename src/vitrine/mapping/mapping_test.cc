@@ -231,6 +231,38 @@ TEST(CrossValidation, HomographyBeatsRegressorsOnSyntheticFloor) {
   EXPECT_GT(plot.cols, 0);
 }
 
+// With a dozen calibration points (a site survey of floor markers) the exact model
+// generalises and every regressor does not: the homography beats all of them.
+TEST(CrossValidation, HomographyBeatsEveryRegressorFromTwelvePoints) {
+  SyntheticFloorOptions o;
+  o.num_points = 300;
+  const auto floor = GenerateSyntheticFloor(o);
+  CrossValidationOptions cv;
+  cv.folds = 3;
+  cv.max_train = 12;
+  MappingModelOptions mo;
+  mo.mlp.epochs = 800;
+  const auto scores = CrossValidate(floor.data, MappingModelNames(), mo, cv);
+  ASSERT_EQ(scores.size(), 7u);
+  ASSERT_EQ(scores.back().model, "homography");
+  const auto& h = scores.back().stats;
+  EXPECT_LT(h.mean, 0.1);
+  for (std::size_t i = 0; i + 1 < scores.size(); ++i) EXPECT_GT(scores[i].stats.mean, 1.5 * h.mean) << scores[i].model;
+  EXPECT_THROW(CrossValidate(floor.data, {"poly1"}, {}, CrossValidationOptions{3, 1, -1}), OptionsError);
+}
+
+TEST(Homography, FromCameraCalibrationMatchesTheSyntheticCamera) {
+  SyntheticFloorOptions o;
+  o.num_points = 50;
+  const auto floor = GenerateSyntheticFloor(o);
+  const auto model = HomographyFromCamera(floor.camera, floor.floor_from_camera);
+  ASSERT_TRUE(model->fitted());
+  for (const auto& c : floor.noiseless) EXPECT_LT((model->Predict(c.image) - c.floor).norm(), 1e-6);
+  // In the floor plane itself there is no mapping.
+  Eigen::Isometry3d flat = Eigen::Isometry3d(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX()));
+  EXPECT_THROW(HomographyFromCamera(floor.camera, flat), InputError);
+}
+
 TEST(RgbdPlane, TumFrameGivesPlanarCorrespondences) {
   RgbdPlaneOptions o;
   o.max_points = 600;
