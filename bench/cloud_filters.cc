@@ -1,7 +1,9 @@
 // Filters and TSDF fusion: ours vs Open3D 0.16 on the same data, in one process.
 //
-// Data: the 16 TUM fr3/long_office_household RGB-D frames, back-projected with
-// their ground-truth poses (every pixel with depth, ~4 M coloured points).
+// Data: the first 16 RGB-D frames of a TUM sequence (default fr3/long_office_household;
+// --data .../tum_fr1_rpy for fr1/rpy), back-projected with their ground-truth poses
+// (every pixel with depth, ~4 M coloured points); the camera comes from the folder's
+// meta.json (cloud_bench_data.h).
 // Each operation runs alternately (Open3D, ours, Open3D, ours, ...) and the table
 // shows medians of wall and CPU (user+sys, all threads) time, the wall-time ratio
 // and whether the results agree.
@@ -23,6 +25,7 @@
 #include <open3d/pipelines/integration/ScalableTSDFVolume.h>
 #include <open3d/utility/Logging.h>
 
+#include "cloud_bench_data.h"
 #include "vitrine/cloud/backproject.h"
 #include "vitrine/cloud/filters.h"
 #include "vitrine/cloud/rgbd_frames.h"
@@ -87,9 +90,10 @@ std::shared_ptr<open3d::geometry::Image> ToOpen3DImage(const cv::Mat& m) {
 int main(int argc, char** argv) {
   CLI::App app{"Point cloud filters and TSDF fusion: vitrine vs Open3D 0.16"};
   std::string data = std::string(VITRINE_SHARED_DATA_DEFAULT) + "/slam/tum_fr3_long_office_household";
-  int reps = 3, slow_reps = 1;
+  int reps = 3, slow_reps = 1, max_frames = 16;
   bool skip_tsdf = false, ours_only = false;
   app.add_option("--data", data, "TUM sequence folder (rgb/, depth/, groundtruth.txt)")->capture_default_str();
+  app.add_option("--frames", max_frames, "Use the first n frames of the sequence (<= 0: all)")->capture_default_str();
   app.add_option("--reps", reps, "Alternating repetitions of the fast operations")->capture_default_str();
   app.add_option("--slow-reps", slow_reps, "Repetitions of the operations where Open3D takes seconds")->capture_default_str();
   app.add_flag("--skip-tsdf", skip_tsdf, "Only the point filters");
@@ -97,15 +101,10 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   open3d::utility::SetVerbosityLevel(open3d::utility::VerbosityLevel::Error);
 
-  PinholeCamera cam;
-  cam.fx = 535.4;
-  cam.fy = 539.2;
-  cam.cx = 320.1;
-  cam.cy = 247.6;
-  cam.width = 640;
-  cam.height = 480;
-  const Trajectory gt = ReadTumTrajectory(data + "/groundtruth.txt");
-  const auto frames = cloud::ListRgbdFrames(data + "/depth", data + "/rgb", &gt);
+  const bench::TumSequence seq = bench::LoadTumSequence(data, max_frames);
+  const PinholeCamera& cam = seq.camera;
+  const auto& frames = seq.frames;
+  fmt::print("{}\n", bench::Describe(seq));
   std::vector<cv::Mat> depths, colors, raw_depths;
   cloud::PointCloud all;
   cloud::BackprojectOptions bp;
@@ -114,7 +113,7 @@ int main(int argc, char** argv) {
   double backproject_s = 0;
   for (const auto& f : frames) {
     raw_depths.push_back(ReadImage(f.depth, -1));
-    depths.push_back(cloud::ReadDepthFrame(f.depth));
+    depths.push_back(cloud::ReadDepthFrame(f.depth, seq.depth_scale));
     colors.push_back(ReadImage(f.color, 1));
     const auto t0 = Clock::now();
     all.Append(cloud::DepthToCloud(depths.back(), colors.back(), cam, bp, {}, *f.world_from_camera));
@@ -177,7 +176,7 @@ int main(int argc, char** argv) {
       cv::Mat rgb;
       cv::cvtColor(colors[i], rgb, cv::COLOR_BGR2RGB);
       rgbd.push_back(open3d::geometry::RGBDImage::CreateFromColorAndDepth(*ToOpen3DImage(rgb), *ToOpen3DImage(raw_depths[i]),
-                                                                         5000.0, 4.0, false));
+                                                                         seq.depth_scale, 4.0, false));
     }
     std::size_t o3d_tris = 0, our_tris = 0, our_blocks = 0;
     for (int r = 0; r < slow_reps; ++r) {

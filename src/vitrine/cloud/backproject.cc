@@ -93,6 +93,14 @@ cv::Mat DisparityToDepth(const cv::Mat& disparity, double focal_px, double basel
 PointCloud DepthToCloud(const cv::Mat& depth_in, const cv::Mat& color, const PinholeCamera& camera,
                         const BackprojectOptions& options, const cv::Mat& mask,
                         const Eigen::Isometry3d& world_from_camera) {
+  PointCloud cloud;
+  DepthToCloudInto(depth_in, color, camera, options, mask, world_from_camera, cloud);
+  return cloud;
+}
+
+void DepthToCloudInto(const cv::Mat& depth_in, const cv::Mat& color, const PinholeCamera& camera,
+                      const BackprojectOptions& options, const cv::Mat& mask,
+                      const Eigen::Isometry3d& world_from_camera, PointCloud& cloud) {
   options.Check();
   camera.Check();
   const cv::Mat depth = AsFloatDepth(depth_in);
@@ -103,7 +111,9 @@ PointCloud DepthToCloud(const cv::Mat& depth_in, const cv::Mat& color, const Pin
   const float inv_fx = static_cast<float>(1.0 / camera.fx), inv_fy = static_cast<float>(1.0 / camera.fy);
   const float cx = static_cast<float>(camera.cx), cy = static_cast<float>(camera.cy);
   const float zmin = static_cast<float>(options.min_depth), zmax = static_cast<float>(options.max_depth);
-  PointCloud cloud;
+  cloud.points.clear();
+  cloud.colors.clear();
+  cloud.normals.clear();
   const std::size_t capacity = static_cast<std::size_t>((depth.rows + options.stride - 1) / options.stride) *
                                ((depth.cols + options.stride - 1) / options.stride);
   cloud.points.reserve(capacity);
@@ -121,7 +131,6 @@ PointCloud DepthToCloud(const cv::Mat& depth_in, const cv::Mat& color, const Pin
       if (with_color) cloud.colors.push_back(ColorAt(color, v, u));
     }
   }
-  return cloud;
 }
 
 PointCloud DisparityToCloud(const cv::Mat& disparity_in, const cv::Mat& color, const cv::Mat& Q_in,

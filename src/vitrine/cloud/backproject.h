@@ -32,6 +32,12 @@ PointCloud DepthToCloud(const cv::Mat& depth, const cv::Mat& color, const Pinhol
                         const BackprojectOptions& options = {}, const cv::Mat& mask = {},
                         const Eigen::Isometry3d& world_from_camera = Eigen::Isometry3d::Identity());
 
+// As DepthToCloud, into `out` (cleared first; its capacity is reused, so a caller
+// that back-projects frame after frame allocates nothing).
+void DepthToCloudInto(const cv::Mat& depth, const cv::Mat& color, const PinholeCamera& camera,
+                      const BackprojectOptions& options, const cv::Mat& mask,
+                      const Eigen::Isometry3d& world_from_camera, PointCloud& out);
+
 // Rectified-pair path with cv::reprojectImageTo3D semantics: [X Y Z W] = Q [u v d 1],
 // P = (X/W, Y/W, Z/W). Invalid disparities (<= 0, non-finite) are skipped; depth
 // limits apply to Z. `disparity` is CV_32F (or CV_16S fixed-point x16 from SGBM).

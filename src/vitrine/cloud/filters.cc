@@ -1,9 +1,14 @@
 #include "vitrine/cloud/filters.h"
 
+#include <fmt/format.h>
+
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <array>
+#include <bit>
 #include <cmath>
 #include <limits>
+#include <memory>
 
 #include "vitrine/cloud/spatial_hash.h"
 #include "vitrine/core/error.h"
@@ -31,11 +36,94 @@ void NormalOptions::Check() const {
   problems.ThrowIfAny();
 }
 
+namespace {
+
+// Sums of one voxel. Points are added in cloud order, as Open3D adds them, so the
+// double sums (and the centroids) are the same numbers Open3D computes.
+struct VoxelAcc {
+  double x = 0, y = 0, z = 0;
+  std::uint32_t count = 0, first = 0;  // first: index of the voxel's first point
+  std::uint32_t r = 0, g = 0, b = 0;
+};
+
+// Voxels are grouped into tiles of kTile^3 voxels; a tile's voxels are found through
+// a dense table, so no voxel-level hashing is needed at all.
+constexpr int kTileShift = 4;
+constexpr std::uint32_t kTile = 1u << kTileShift;
+constexpr std::uint32_t kTileMask = kTile - 1;
+constexpr std::size_t kTileVoxels = std::size_t{1} << (3 * kTileShift);
+
+// The points of one tile found by one thread: runs [begin, end) of consecutive
+// indices, in index order (consecutive pixels of a depth frame mostly share a tile,
+// so this is far smaller than a list of indices).
+struct TilePart {
+  std::uint64_t key = 0;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> runs;
+};
+
+// floor((c - o) / voxel) exactly as the division rounds it (Open3D divides; the floor
+// must see the same rounded quotient), at the cost of a multiplication: the product
+// with 1/voxel is within a few ulp (< 1e-9 for indices < 2^20) of the rounded
+// quotient, so only a product that close to an integer can floor differently and is
+// redone with the division. The quotient is >= 1/2, so truncation is the floor.
+struct VoxelIndexer {
+  double origin, voxel, inv;
+  std::uint32_t operator()(float c) const {
+    const double r = static_cast<double>(c) - origin;
+    const double q = r * inv;
+    const auto t = static_cast<std::uint32_t>(q);
+    const double f = q - t;
+    if (f > 1e-8 && f < 1 - 1e-8) [[likely]] return t;
+    return static_cast<std::uint32_t>(r / voxel);
+  }
+};
+
+// Min/max bound of the cloud (one parallel pass that also rejects non-finite points).
+Bounds CheckedBounds(const PointCloud& cloud, int threads) {
+  const std::size_t n = cloud.size();
+  if (n > std::numeric_limits<std::uint32_t>::max() - 1) throw InputError("point cloud", "more than 2^32 - 2 points");
+  constexpr int kChunk = 1 << 16;
+  const int chunks = static_cast<int>((n + kChunk - 1) / kChunk);
+  std::vector<Bounds> part(chunks);
+  std::vector<std::uint8_t> bad(chunks, 0);
+  ParallelFor(chunks, threads, [&](int begin, int end) {
+    for (int c = begin; c < end; ++c) {
+      Eigen::Array3f lo = Eigen::Array3f::Constant(std::numeric_limits<float>::infinity()), hi = -lo;
+      Eigen::Array3f finite = Eigen::Array3f::Zero();  // p - p is 0 for finite p, NaN otherwise
+      const std::size_t e = std::min(n, static_cast<std::size_t>(c + 1) * kChunk);
+      for (std::size_t i = static_cast<std::size_t>(c) * kChunk; i < e; ++i) {
+        const Eigen::Array3f p = cloud.points[i].array();
+        lo = lo.min(p);
+        hi = hi.max(p);
+        finite += p - p;
+      }
+      part[c].min = lo.matrix();
+      part[c].max = hi.matrix();
+      bad[c] = !(finite == 0).all();
+    }
+  }, 1);
+  Bounds b;
+  for (int c = 0; c < chunks; ++c) {
+    if (bad[c]) {
+      for (std::size_t i = static_cast<std::size_t>(c) * kChunk; i < n; ++i) {
+        if (!cloud.points[i].allFinite()) throw InputError("point cloud", fmt::format("point {} is not finite", i));
+      }
+    }
+    b.Add(part[c].min);
+    b.Add(part[c].max);
+  }
+  return b;
+}
+
+}  // namespace
+
 PointCloud VoxelDownsample(const PointCloud& cloud, const VoxelDownsampleOptions& options) {
   options.Check();
-  cloud.Check();
+  if (cloud.HasColors() && cloud.colors.size() != cloud.size()) cloud.Check();  // throws the size error
+  if (cloud.HasNormals() && cloud.normals.size() != cloud.size()) cloud.Check();
   if (cloud.empty()) return {};
-  const Bounds b = cloud.ComputeBounds();
+  const int threads = ResolveThreadCount(options.threads);
+  const Bounds b = CheckedBounds(cloud, threads);
   const double vs = options.voxel_size;
   // Open3D: origin = min_bound - voxel/2, index = floor((p - origin) / voxel), all in double.
   const Eigen::Vector3d origin = b.min.cast<double>() - Eigen::Vector3d::Constant(vs * 0.5);
@@ -45,64 +133,137 @@ PointCloud VoxelDownsample(const PointCloud& cloud, const VoxelDownsampleOptions
   }
   const std::size_t n = cloud.size();
   const bool has_c = cloud.HasColors(), has_n = cloud.HasNormals();
-  // One pass, no per-point temporaries: voxel id through a small direct-mapped cache
-  // of recent voxels (neighbouring pixels and rows of a depth frame hit the same
-  // voxels), the big hash table only on a cache miss; sums accumulate on the way.
-  CellMap map(std::max<std::size_t>(1024, n / 8));
-  constexpr std::size_t kCache = 1 << 12;
-  std::vector<std::uint64_t> cache_key(kCache, ~0ull);
-  std::vector<std::uint32_t> cache_id(kCache, 0);
-  std::vector<Eigen::Vector3d> sum, nsum;
-  std::vector<std::uint32_t> count;
-  std::vector<std::array<std::uint32_t, 3>> csum;
-  for (std::size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d r = (cloud.points[i].cast<double>() - origin) / vs;
-    const std::uint64_t key = PackCell(static_cast<int>(std::floor(r.x())), static_cast<int>(std::floor(r.y())),
-                                       static_cast<int>(std::floor(r.z())));
-    const std::size_t slot = (key ^ (key >> 19) ^ (key >> 40)) & (kCache - 1);
-    std::uint32_t id;
-    if (cache_key[slot] == key) {
-      id = cache_id[slot];
-    } else {
-      id = map.FindOrInsert(key, static_cast<std::uint32_t>(sum.size()));
-      if (id == sum.size()) {
-        sum.emplace_back(Eigen::Vector3d::Zero());
-        count.push_back(0);
-        if (has_c) csum.push_back({0, 0, 0});
-        if (has_n) nsum.emplace_back(Eigen::Vector3d::Zero());
+
+  // Why two passes: a voxel map over the whole cloud does not fit in cache, and a cloud
+  // of overlapping depth frames revisits every voxel once per frame, each visit a cache
+  // miss. So points are first binned by tile (a counting-sort-like pass that keeps index
+  // order), then each tile is accumulated on its own with its voxels in L1/L2.
+  //
+  // Pass 1, parallel over contiguous point chunks: the tile of each point (as runs of
+  // consecutive points per tile) and its voxel within the tile.
+  const int chunks = static_cast<int>(std::min<std::size_t>(threads, std::max<std::size_t>(1, n >> 16)));
+  std::vector<std::vector<TilePart>> parts(chunks);
+  std::vector<std::uint16_t> local(n);  // voxel of each point within its tile
+  const VoxelIndexer fx{origin.x(), vs, 1.0 / vs}, fy{origin.y(), vs, 1.0 / vs}, fz{origin.z(), vs, 1.0 / vs};
+  ParallelFor(chunks, chunks, [&](int c_begin, int c_end) {
+    for (int c = c_begin; c < c_end; ++c) {
+      const std::size_t begin = n * c / chunks, end = n * (c + 1) / chunks;
+      CellMap tiles(1024);
+      std::vector<TilePart>& mine = parts[c];
+      std::uint64_t last_key = ~0ull;
+      std::vector<std::pair<std::uint32_t, std::uint32_t>>* runs = nullptr;
+      for (std::size_t i = begin; i < end; ++i) {
+        const Eigen::Vector3f& p = cloud.points[i];
+        const std::uint32_t ix = fx(p.x()), iy = fy(p.y()), iz = fz(p.z());
+        local[i] = static_cast<std::uint16_t>((ix & kTileMask) | ((iy & kTileMask) << kTileShift) | ((iz & kTileMask) << (2 * kTileShift)));
+        const std::uint64_t key = (static_cast<std::uint64_t>(ix >> kTileShift) << 42) |
+                                  (static_cast<std::uint64_t>(iy >> kTileShift) << 21) | (iz >> kTileShift);
+        if (key != last_key) {
+          last_key = key;
+          const std::uint32_t t = tiles.FindOrInsert(key, static_cast<std::uint32_t>(mine.size()));
+          if (t == mine.size()) mine.emplace_back().key = key;
+          runs = &mine[t].runs;
+          runs->emplace_back(static_cast<std::uint32_t>(i), static_cast<std::uint32_t>(i));
+        }
+        ++runs->back().second;
       }
-      cache_key[slot] = key;
-      cache_id[slot] = id;
     }
-    sum[id] += cloud.points[i].cast<double>();
-    ++count[id];
-    if (has_c) {
-      csum[id][0] += cloud.colors[i].r;
-      csum[id][1] += cloud.colors[i].g;
-      csum[id][2] += cloud.colors[i].b;
+  }, 1);
+  // Tiles over all chunks, each with its parts in chunk order (= point order).
+  CellMap tile_index(1024);
+  std::vector<std::vector<const std::vector<std::pair<std::uint32_t, std::uint32_t>>*>> tiles;
+  for (const auto& chunk : parts) {
+    for (const TilePart& tp : chunk) {
+      const std::uint32_t t = tile_index.FindOrInsert(tp.key, static_cast<std::uint32_t>(tiles.size()));
+      if (t == tiles.size()) tiles.emplace_back();
+      tiles[t].push_back(&tp.runs);
     }
-    if (has_n) nsum[id] += cloud.normals[i].cast<double>();
   }
-  const std::size_t m = sum.size();
+
+  // Pass 2, parallel over tiles: accumulate each tile through a dense table of its voxels.
+  const int nt = static_cast<int>(tiles.size());
+  std::vector<std::vector<VoxelAcc>> acc(nt);
+  std::vector<std::vector<Eigen::Vector3d>> nsum(has_n ? nt : 0);
+  ParallelFor(nt, threads, [&](int t_begin, int t_end) {
+    std::vector<std::uint32_t> slot(kTileVoxels, 0);  // voxel id + 1 in the tile, 0 = none
+    for (int t = t_begin; t < t_end; ++t) {
+      std::vector<VoxelAcc>& a = acc[t];
+      std::vector<Eigen::Vector3d>* ns = has_n ? &nsum[t] : nullptr;
+      std::vector<std::uint16_t> used;
+      for (const auto* runs : tiles[t]) {
+        for (const auto& [run_begin, run_end] : *runs) {
+          for (std::uint32_t i = run_begin; i < run_end; ++i) {
+          const Eigen::Vector3f& p = cloud.points[i];
+          const std::uint32_t l = local[i];
+          std::uint32_t& s = slot[l];
+          if (s == 0) {
+            a.emplace_back().first = i;
+            if (ns) ns->emplace_back(Eigen::Vector3d::Zero());
+            s = static_cast<std::uint32_t>(a.size());
+            used.push_back(static_cast<std::uint16_t>(l));
+          }
+          VoxelAcc& v = a[s - 1];
+          v.x += p.x();
+          v.y += p.y();
+          v.z += p.z();
+          ++v.count;
+          if (has_c) {
+            v.r += cloud.colors[i].r;
+            v.g += cloud.colors[i].g;
+            v.b += cloud.colors[i].b;
+          }
+          if (ns) (*ns)[s - 1] += cloud.normals[i].cast<double>();
+          }
+        }
+      }
+      for (const auto u : used) slot[u] = 0;  // reset only what was touched (sparse tiles stay cheap)
+    }
+  }, 4);
+
+  // Output in order of each voxel's first point. First indices are distinct, so a
+  // two-pass (16-bit digits) radix sort of (first << 32 | voxel ref) orders them; the
+  // ref is the voxel's position in the tile-by-tile concatenation.
+  std::vector<std::uint32_t> tile_offset(nt + 1, 0);
+  for (int t = 0; t < nt; ++t) tile_offset[t + 1] = tile_offset[t] + static_cast<std::uint32_t>(acc[t].size());
+  const std::size_t m = tile_offset[nt];
+  std::vector<std::uint64_t> refs(m), tmp(m);
+  std::vector<std::uint32_t> tile_of(m);
+  for (int t = 0; t < nt; ++t) {
+    for (std::uint32_t v = 0; v < acc[t].size(); ++v) {
+      const std::uint32_t ref = tile_offset[t] + v;
+      refs[ref] = (static_cast<std::uint64_t>(acc[t][v].first) << 32) | ref;
+      tile_of[ref] = static_cast<std::uint32_t>(t);
+    }
+  }
+  for (int shift = 32; shift < 64; shift += 16) {
+    std::vector<std::size_t> count((1 << 16) + 1, 0);
+    for (const auto r : refs) ++count[((r >> shift) & 0xffff) + 1];
+    for (std::size_t d = 1; d < count.size(); ++d) count[d] += count[d - 1];
+    for (const auto r : refs) tmp[count[(r >> shift) & 0xffff]++] = r;
+    refs.swap(tmp);
+  }
   PointCloud out;
   out.points.resize(m);
-  for (std::size_t v = 0; v < m; ++v) out.points[v] = (sum[v] / count[v]).cast<float>();
-  if (has_c) {
-    out.colors.resize(m);
-    for (std::size_t v = 0; v < m; ++v) {
-      const std::uint32_t c = count[v];
-      out.colors[v] = {static_cast<std::uint8_t>((2 * csum[v][0] + c) / (2 * c)),
-                       static_cast<std::uint8_t>((2 * csum[v][1] + c) / (2 * c)),
-                       static_cast<std::uint8_t>((2 * csum[v][2] + c) / (2 * c))};
+  if (has_c) out.colors.resize(m);
+  if (has_n) out.normals.resize(m);
+  auto round_mean = [](std::uint32_t sum, std::uint32_t c) {  // round half up
+    return static_cast<std::uint8_t>((2 * static_cast<std::uint64_t>(sum) + c) / (2 * static_cast<std::uint64_t>(c)));
+  };
+  ParallelFor(static_cast<int>(m), threads, [&](int begin, int end) {
+    for (int o = begin; o < end; ++o) {
+      const auto ref = static_cast<std::uint32_t>(refs[o]);
+      const std::uint32_t t = tile_of[ref], v = ref - tile_offset[t];
+      const VoxelAcc& a = acc[t][v];
+      const double c = static_cast<double>(a.count);
+      out.points[o] = Eigen::Vector3f(static_cast<float>(a.x / c), static_cast<float>(a.y / c), static_cast<float>(a.z / c));
+      if (has_c) out.colors[o] = {round_mean(a.r, a.count), round_mean(a.g, a.count), round_mean(a.b, a.count)};
+      if (has_n) {
+        const Eigen::Vector3d& ns = nsum[t][v];
+        const double len = ns.norm();
+        out.normals[o] = len > 0 ? (ns / len).cast<float>() : Eigen::Vector3f(0, 0, 1);
+      }
     }
-  }
-  if (has_n) {
-    out.normals.resize(m);
-    for (std::size_t v = 0; v < m; ++v) {
-      const double len = nsum[v].norm();
-      out.normals[v] = len > 0 ? (nsum[v] / len).cast<float>() : Eigen::Vector3f(0, 0, 1);
-    }
-  }
+  }, 4096);
   return out;
 }
 
@@ -144,87 +305,364 @@ PointCloud RemoveRadiusOutliers(const PointCloud& cloud, const RadiusOutlierOpti
   return cloud.Select(RadiusOutlierInliers(cloud, options));
 }
 
+namespace {
+
+// Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 matrix in closed
+// form: D. Eberly, "A Robust Eigensolver for 3x3 Symmetric Matrices" (Geometric
+// Tools, 2014), the method and the branch order of Open3D 0.16's FastEigen3x3, so
+// that the normals (signs included) come out as Open3D's. Zero for the zero matrix.
+Eigen::Vector3d EigenvectorOfEigenvalue(const Eigen::Matrix3d& A, double eval) {
+  const Eigen::Vector3d r0(A(0, 0) - eval, A(0, 1), A(0, 2));
+  const Eigen::Vector3d r1(A(0, 1), A(1, 1) - eval, A(1, 2));
+  const Eigen::Vector3d r2(A(0, 2), A(1, 2), A(2, 2) - eval);
+  const Eigen::Vector3d c01 = r0.cross(r1), c02 = r0.cross(r2), c12 = r1.cross(r2);
+  const double d0 = c01.dot(c01), d1 = c02.dot(c02), d2 = c12.dot(c12);
+  // The most stable of the three cross products (largest) spans the null space.
+  if (d1 > d0 && !(d2 > d1)) return c02 / std::sqrt(d1);
+  if (d2 > d0 && d2 > d1) return c12 / std::sqrt(d2);
+  return c01 / std::sqrt(d0);
+}
+
+// Eigenvector of eigenvalue `eval` orthogonal to the known eigenvector `e0`: the
+// 2x2 problem in the plane orthogonal to e0.
+Eigen::Vector3d EigenvectorInPlane(const Eigen::Matrix3d& A, const Eigen::Vector3d& e0, double eval) {
+  Eigen::Vector3d U;
+  if (std::abs(e0.x()) > std::abs(e0.y())) {
+    const double inv = 1 / std::sqrt(e0.x() * e0.x() + e0.z() * e0.z());
+    U = Eigen::Vector3d(-e0.z() * inv, 0, e0.x() * inv);
+  } else {
+    const double inv = 1 / std::sqrt(e0.y() * e0.y() + e0.z() * e0.z());
+    U = Eigen::Vector3d(0, e0.z() * inv, -e0.y() * inv);
+  }
+  const Eigen::Vector3d V = e0.cross(U);
+  const Eigen::Vector3d AU(A(0, 0) * U(0) + A(0, 1) * U(1) + A(0, 2) * U(2), A(0, 1) * U(0) + A(1, 1) * U(1) + A(1, 2) * U(2),
+                           A(0, 2) * U(0) + A(1, 2) * U(1) + A(2, 2) * U(2));
+  const Eigen::Vector3d AV(A(0, 0) * V(0) + A(0, 1) * V(1) + A(0, 2) * V(2), A(0, 1) * V(0) + A(1, 1) * V(1) + A(1, 2) * V(2),
+                           A(0, 2) * V(0) + A(1, 2) * V(1) + A(2, 2) * V(2));
+  double m00 = U(0) * AU(0) + U(1) * AU(1) + U(2) * AU(2) - eval;
+  double m01 = U(0) * AV(0) + U(1) * AV(1) + U(2) * AV(2);
+  double m11 = V(0) * AV(0) + V(1) * AV(1) + V(2) * AV(2) - eval;
+  const double a00 = std::abs(m00), a01 = std::abs(m01), a11 = std::abs(m11);
+  if (a00 >= a11) {
+    if (std::max(a00, a01) <= 0) return U;
+    if (a00 >= a01) {
+      m01 /= m00;
+      m00 = 1 / std::sqrt(1 + m01 * m01);
+      m01 *= m00;
+    } else {
+      m00 /= m01;
+      m01 = 1 / std::sqrt(1 + m00 * m00);
+      m00 *= m01;
+    }
+    return m01 * U - m00 * V;
+  }
+  if (std::max(a11, a01) <= 0) return U;
+  if (a11 >= a01) {
+    m01 /= m11;
+    m11 = 1 / std::sqrt(1 + m01 * m01);
+    m01 *= m11;
+  } else {
+    m11 /= m01;
+    m01 = 1 / std::sqrt(1 + m11 * m11);
+    m11 *= m01;
+  }
+  return m11 * U - m01 * V;
+}
+
+Eigen::Vector3d SmallestEigenvector(const Eigen::Matrix3d& covariance) {
+  const double scale = covariance.maxCoeff();  // as Open3D: the largest entry, not |entry|
+  if (scale == 0) return Eigen::Vector3d::Zero();
+  const Eigen::Matrix3d A = covariance / scale;
+  const double off = A(0, 1) * A(0, 1) + A(0, 2) * A(0, 2) + A(1, 2) * A(1, 2);
+  if (!(off > 0)) {  // diagonal: the axis of the smallest entry
+    if (A(0, 0) < A(1, 1) && A(0, 0) < A(2, 2)) return {1, 0, 0};
+    if (A(1, 1) < A(0, 0) && A(1, 1) < A(2, 2)) return {0, 1, 0};
+    return {0, 0, 1};
+  }
+  const double q = (A(0, 0) + A(1, 1) + A(2, 2)) / 3;
+  const double b00 = A(0, 0) - q, b11 = A(1, 1) - q, b22 = A(2, 2) - q;
+  const double p = std::sqrt((b00 * b00 + b11 * b11 + b22 * b22 + off * 2) / 6);
+  const double c00 = b11 * b22 - A(1, 2) * A(1, 2);
+  const double c01 = A(0, 1) * b22 - A(1, 2) * A(0, 2);
+  const double c02 = A(0, 1) * A(1, 2) - b11 * A(0, 2);
+  const double half_det = std::clamp((b00 * c00 - A(0, 1) * c01 + A(0, 2) * c02) / (p * p * p) * 0.5, -1.0, 1.0);
+  const double angle = std::acos(half_det) / 3;
+  constexpr double kTwoThirdsPi = 2.09439510239319549;
+  const double beta2 = std::cos(angle) * 2, beta0 = std::cos(angle + kTwoThirdsPi) * 2, beta1 = -(beta0 + beta2);
+  const double e0 = q + p * beta0, e1 = q + p * beta1, e2 = q + p * beta2;
+  // Start from the eigenvalue farthest from the other two (best conditioned).
+  if (half_det >= 0) {
+    const Eigen::Vector3d v2 = EigenvectorOfEigenvalue(A, e2);
+    if (e2 < e0 && e2 < e1) return v2;
+    const Eigen::Vector3d v1 = EigenvectorInPlane(A, v2, e1);
+    if (e1 < e0 && e1 < e2) return v1;
+    return v1.cross(v2);
+  }
+  const Eigen::Vector3d v0 = EigenvectorOfEigenvalue(A, e0);
+  if (e0 < e1 && e0 < e2) return v0;
+  const Eigen::Vector3d v1 = EigenvectorInPlane(A, v0, e1);
+  if (e1 < e0 && e1 < e2) return v1;
+  return v0.cross(v1);
+}
+
+}  // namespace
+
+namespace {
+
+// Points bucketed into vertical columns (square cells of edge `cell` in x, y), each
+// column sorted by z, copied into contiguous float arrays. Any box's neighbourhood
+// is then a few contiguous runs, one per nearby column, found with one hash lookup
+// and a binary search in z: a reach-2 neighbourhood costs 25 lookups instead of the
+// 125 of a cubic grid, and the z extent is cut exactly rather than to whole cells.
+class ColumnGrid {
+ public:
+  struct Range {
+    std::uint32_t begin, end;
+  };
+
+  ColumnGrid(const std::vector<Eigen::Vector3f>& points, double cell, int threads)
+      : cell_(cell), inv_cell_(1.0 / cell), columns_(std::max<std::size_t>(1024, points.size() / 16)) {
+    const std::size_t n = points.size();
+    Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::infinity());
+    for (const auto& p : points) lo = lo.cwiseMin(p);
+    ox_ = lo.x();
+    oy_ = lo.y();
+    std::vector<std::uint32_t> col_of(n);
+    std::vector<std::uint32_t> count;
+    std::uint64_t last_key = ~0ull;
+    std::uint32_t last = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::int64_t cx = CellX(points[i].x()), cy = CellY(points[i].y());
+      if (cx >= kMaxCellIndex || cy >= kMaxCellIndex) throw OptionsError("neighbour search radius too small for the cloud's extent");
+      const std::uint64_t key = ColumnKey(static_cast<int>(cx), static_cast<int>(cy));
+      if (key != last_key) {
+        last_key = key;
+        last = columns_.FindOrInsert(key, static_cast<std::uint32_t>(count.size()));
+        if (last == count.size()) {
+          count.push_back(0);
+          col_x_.push_back(static_cast<int>(cx));
+          col_y_.push_back(static_cast<int>(cy));
+        }
+      }
+      col_of[i] = last;
+      ++count[last];
+    }
+    start_.assign(count.size() + 1, 0);
+    for (std::size_t c = 0; c < count.size(); ++c) start_[c + 1] = start_[c] + count[c];
+    id_.resize(n);
+    std::vector<std::uint32_t> fill(start_.begin(), start_.end() - 1);
+    for (std::size_t i = 0; i < n; ++i) id_[fill[col_of[i]]++] = static_cast<std::uint32_t>(i);
+    x_.resize(n);
+    y_.resize(n);
+    z_.resize(n);
+    ParallelFor(static_cast<int>(count.size()), threads, [&](int begin, int end) {
+      for (int c = begin; c < end; ++c) {
+        // z order, ties by index: deterministic.
+        std::sort(id_.begin() + start_[c], id_.begin() + start_[c + 1], [&](std::uint32_t a, std::uint32_t b) {
+          return points[a].z() < points[b].z() || (points[a].z() == points[b].z() && a < b);
+        });
+        for (std::uint32_t k = start_[c]; k < start_[c + 1]; ++k) {
+          x_[k] = points[id_[k]].x();
+          y_[k] = points[id_[k]].y();
+          z_[k] = points[id_[k]].z();
+        }
+      }
+    }, 64);
+  }
+
+  std::size_t column_count() const { return col_x_.size(); }
+  std::uint32_t ColumnBegin(std::size_t c) const { return start_[c]; }
+  std::uint32_t ColumnEnd(std::size_t c) const { return start_[c + 1]; }
+  const float* x() const { return x_.data(); }
+  const float* y() const { return y_.data(); }
+  const float* z() const { return z_.data(); }
+  // Original index of sorted point k.
+  std::uint32_t id(std::uint32_t k) const { return id_[k]; }
+
+  // Appends the runs of points within the box [lo, hi] dilated by `radius` (a superset:
+  // whole columns in x, y, exact in z).
+  void RangesNear(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi, double radius, std::vector<Range>& out) const {
+    out.clear();
+    const std::int64_t x0 = CellX(static_cast<float>(lo.x() - radius)), x1 = CellX(static_cast<float>(hi.x() + radius));
+    const std::int64_t y0 = CellY(static_cast<float>(lo.y() - radius)), y1 = CellY(static_cast<float>(hi.y() + radius));
+    const double r2 = radius * radius;
+    const float zlo = lo.z() - static_cast<float>(radius), zhi = hi.z() + static_cast<float>(radius);
+    // Squared gap between [lo, hi] and the column slab [i, i + 1) * cell along one axis.
+    auto gap2 = [&](double a, double b, double origin, std::int64_t i) {
+      const double s0 = origin + static_cast<double>(i) * cell_, s1 = s0 + cell_;
+      const double g = a > s1 ? a - s1 : (b < s0 ? s0 - b : 0.0);
+      return g * g;
+    };
+    for (std::int64_t cx = std::max<std::int64_t>(x0, 0); cx <= x1; ++cx) {
+      const double gx = gap2(lo.x(), hi.x(), ox_, cx);
+      if (gx > r2) continue;
+      for (std::int64_t cy = std::max<std::int64_t>(y0, 0); cy <= y1; ++cy) {
+        if (gx + gap2(lo.y(), hi.y(), oy_, cy) > r2) continue;
+        if (cx >= kMaxCellIndex || cy >= kMaxCellIndex) continue;
+        const std::uint32_t c = columns_.Find(ColumnKey(static_cast<int>(cx), static_cast<int>(cy)));
+        if (c == CellMap::kNone) continue;
+        const float* zb = z_.data() + start_[c];
+        const float* ze = z_.data() + start_[c + 1];
+        const auto b = static_cast<std::uint32_t>(std::lower_bound(zb, ze, zlo) - z_.data());
+        const auto e = static_cast<std::uint32_t>(std::upper_bound(zb, ze, zhi) - z_.data());
+        if (b < e) out.push_back({b, e});
+      }
+    }
+  }
+
+ private:
+  std::int64_t CellX(float x) const { return static_cast<std::int64_t>(std::floor((static_cast<double>(x) - ox_) * inv_cell_)); }
+  std::int64_t CellY(float y) const { return static_cast<std::int64_t>(std::floor((static_cast<double>(y) - oy_) * inv_cell_)); }
+  static std::uint64_t ColumnKey(int cx, int cy) { return (static_cast<std::uint64_t>(cx) << 32) | static_cast<std::uint32_t>(cy); }
+
+  double cell_, inv_cell_;
+  double ox_ = 0, oy_ = 0;
+  CellMap columns_;
+  std::vector<int> col_x_, col_y_;
+  std::vector<std::uint32_t> start_, id_;
+  std::vector<float> x_, y_, z_;
+};
+
+}  // namespace
+
 std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const NormalOptions& options) {
   options.Check();
   cloud.Check();
   std::vector<Eigen::Vector3f> normals(cloud.size(), Eigen::Vector3f(0, 0, 1));
   if (cloud.empty()) return normals;
-  // Work cell by cell: the candidates near a cell are gathered once into contiguous
-  // arrays and shared by all of its points. Half-radius cells keep that set tight.
-  const PointGrid grid(cloud.points, options.radius / 2);
-  const float r2 = static_cast<float>(options.radius * options.radius);
+  const double r2 = options.radius * options.radius;
   const std::size_t max_nn = static_cast<std::size_t>(options.max_neighbours);
-  const auto& sorted = grid.sorted();
-  const auto& order = grid.order();
-  // Two levels: the max_nn nearest usually lie within half the radius (dense, thick
-  // depth-camera surfaces); when at least max_nn points are that close, no point
-  // farther out can be among the nearest, so the wider set is gathered only when needed.
+  // Two levels: the max_nn nearest usually lie within half the radius (dense depth-camera
+  // surfaces); when at least max_nn points are that close no farther point can be among
+  // the nearest, so the full-radius candidates are gathered only where needed.
   const double r_inner = options.radius * 0.5;
-  const float r2_inner = static_cast<float>(r_inner * r_inner);
-  ParallelFor(static_cast<int>(grid.cell_count()), options.threads, [&](int begin, int end) {
-    std::vector<float> ix, iy, iz, ox, oy, oz;  // inner and full candidate sets (SoA)
-    std::vector<std::pair<float, std::uint32_t>> near;
-    auto gather = [&](int c, double radius, std::vector<float>& vx, std::vector<float>& vy, std::vector<float>& vz) {
-      vx.clear();
-      vy.clear();
-      vz.clear();
-      grid.ForEachCellNear(c, radius, [&](const Eigen::Vector3f* pts, const std::uint32_t*, std::uint32_t count) {
-        for (std::uint32_t j = 0; j < count; ++j) {
-          vx.push_back(pts[j].x());
-          vy.push_back(pts[j].y());
-          vz.push_back(pts[j].z());
+  const ColumnGrid grid(cloud.points, r_inner, options.threads);
+  const float* X = grid.x();
+  const float* Y = grid.y();
+  const float* Z = grid.z();
+  // Candidate sets are gathered a little wider than the float bounds below use.
+  constexpr double kWiden = 1 + 1e-4;
+  ParallelFor(static_cast<int>(grid.column_count()), options.threads, [&](int begin, int end) {
+    std::vector<ColumnGrid::Range> inner, outer;
+    std::vector<float> d2;
+    std::vector<std::uint32_t> sel;
+    std::vector<std::uint64_t> near;  // (float bits of d^2) << 32 | sorted index: integer order = distance order
+    for (int col = begin; col < end; ++col) {
+      // Points of the column in runs of at most r_inner in z share their candidate sets.
+      const std::uint32_t cb = grid.ColumnBegin(col), ce = grid.ColumnEnd(col);
+      for (std::uint32_t rb = cb; rb < ce;) {
+        std::uint32_t re = rb + 1;
+        while (re < ce && Z[re] - Z[rb] <= static_cast<float>(r_inner)) ++re;
+        Eigen::Vector3f lo(X[rb], Y[rb], Z[rb]), hi = lo;
+        for (std::uint32_t k = rb + 1; k < re; ++k) {
+          lo = lo.cwiseMin(Eigen::Vector3f(X[k], Y[k], Z[k]));
+          hi = hi.cwiseMax(Eigen::Vector3f(X[k], Y[k], Z[k]));
         }
-      });
-    };
-    for (int c = begin; c < end; ++c) {
-      gather(c, r_inner, ix, iy, iz);
-      bool have_outer = false;
-      for (std::uint32_t k = grid.CellBegin(c); k < grid.CellEnd(c); ++k) {
-        const Eigen::Vector3f p = sorted[k];
-        const float *cx = ix.data(), *cy = iy.data(), *cz = iz.data();
-        std::size_t nc = ix.size();
-        float limit = r2_inner;
-        for (int level = 0; level < 2; ++level) {
+        grid.RangesNear(lo, hi, r_inner * kWiden, inner);
+        bool have_outer = false;
+        for (std::uint32_t k = rb; k < re; ++k) {
+          const float px = X[k], py = Y[k], pz = Z[k];
+          const std::vector<ColumnGrid::Range>* ranges = &inner;
+          // Float distances (a plain loop the compiler vectorises) pick the candidates
+          // with a bound widened by a few float ulps; Open3D's double distance decides.
+          float limit = static_cast<float>(r_inner * r_inner * (1 + 1e-5));
+          std::size_t kept = 0;
+          for (int level = 0;; ++level) {
+            std::size_t total = 0;
+            for (const auto& r : *ranges) total += r.end - r.begin;
+            d2.resize(total);
+            sel.resize(total);
+            // Distances, and how many fall within a ladder of bounds up to `limit`: the
+            // smallest bound that holds max_nn points leaves few candidates to select from.
+            constexpr int kSteps = 4;
+            float bound[kSteps];
+            for (int b = 0; b < kSteps; ++b) {
+              const float f = 0.55f + 0.45f * static_cast<float>(b) / (kSteps - 1);
+              bound[b] = limit * f * f;
+            }
+            std::uint32_t within[kSteps] = {0, 0, 0, 0};
+            float* dd = d2.data();
+            for (const auto& r : *ranges) {
+              for (std::uint32_t j = r.begin; j < r.end; ++j) {
+                const float dx = X[j] - px, dy = Y[j] - py, dz = Z[j] - pz;
+                const float e = dx * dx + dy * dy + dz * dz;
+                *dd++ = e;
+                for (int b = 0; b < kSteps; ++b) within[b] += e <= bound[b];
+              }
+            }
+            int step = 0;
+            while (step < kSteps - 1 && within[step] < max_nn) ++step;
+            if (level == 0 && within[kSteps - 1] < max_nn) {  // not enough close points: the full radius
+              if (!have_outer) {
+                grid.RangesNear(lo, hi, options.radius * kWiden, outer);
+                have_outer = true;
+              }
+              ranges = &outer;
+              limit = static_cast<float>(r2 * (1 + 1e-5));
+              continue;
+            }
+            // bound[last] == limit; a smaller step already holding max_nn points (or the
+            // last one) decides which candidates are selected from.
+            const float keep = bound[step];
+            dd = d2.data();
+            kept = 0;
+            for (const auto& r : *ranges) {  // branch-free compaction
+              for (std::uint32_t j = r.begin; j < r.end; ++j) {
+                sel[kept] = j;
+                kept += *dd++ <= keep;
+              }
+            }
+            break;
+          }
           near.clear();
-          for (std::size_t j = 0; j < nc; ++j) {
-            const float dx = cx[j] - p.x(), dy = cy[j] - p.y(), dz = cz[j] - p.z();
-            const float d2 = dx * dx + dy * dy + dz * dz;
-            if (d2 <= limit) near.emplace_back(d2, static_cast<std::uint32_t>(j));
+          for (std::size_t t = 0; t < kept; ++t) {
+            const std::uint32_t j = sel[t];
+            // Open3D's distance: double differences of the float coordinates, summed x, y, z;
+            // it keeps the nearest max_nn with d^2 < r^2.
+            const double ex = static_cast<double>(X[j]) - px, ey = static_cast<double>(Y[j]) - py,
+                         ez = static_cast<double>(Z[j]) - pz;
+            const double e2 = ex * ex + ey * ey + ez * ez;
+            if (e2 < r2) near.push_back((static_cast<std::uint64_t>(std::bit_cast<std::uint32_t>(static_cast<float>(e2))) << 32) | j);
           }
-          if (near.size() >= max_nn || level == 1) break;
-          if (!have_outer) {
-            gather(c, options.radius, ox, oy, oz);
-            have_outer = true;
+          if (near.size() > max_nn) {
+            std::nth_element(near.begin(), near.begin() + static_cast<std::ptrdiff_t>(max_nn - 1), near.end());
+            near.resize(max_nn);
           }
-          cx = ox.data();
-          cy = oy.data();
-          cz = oz.data();
-          nc = ox.size();
-          limit = r2;
+          if (near.size() < 3) continue;  // Open3D: identity covariance, normal (0, 0, 1)
+          // Covariance from raw moments in double, as Open3D's ComputeCovariance.
+          double m[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+          for (const std::uint64_t e : near) {
+            const auto j = static_cast<std::uint32_t>(e);
+            const double x = X[j], y = Y[j], z = Z[j];
+            m[0] += x;
+            m[1] += y;
+            m[2] += z;
+            m[3] += x * x;
+            m[4] += x * y;
+            m[5] += x * z;
+            m[6] += y * y;
+            m[7] += y * z;
+            m[8] += z * z;
+          }
+          const double inv_n = 1.0 / static_cast<double>(near.size());
+          for (double& v : m) v *= inv_n;
+          Eigen::Matrix3d cov;
+          cov(0, 0) = m[3] - m[0] * m[0];
+          cov(1, 1) = m[6] - m[1] * m[1];
+          cov(2, 2) = m[8] - m[2] * m[2];
+          cov(0, 1) = cov(1, 0) = m[4] - m[0] * m[1];
+          cov(0, 2) = cov(2, 0) = m[5] - m[0] * m[2];
+          cov(1, 2) = cov(2, 1) = m[7] - m[1] * m[2];
+          Eigen::Vector3d nrm = SmallestEigenvector(cov);
+          if (!nrm.allFinite() || nrm.norm() == 0) continue;
+          nrm.normalize();
+          if (options.orient_towards &&
+              nrm.dot(options.orient_towards->cast<double>() - Eigen::Vector3d(px, py, pz)) < 0) {
+            nrm = -nrm;
+          }
+          normals[grid.id(k)] = nrm.cast<float>();
         }
-        if (near.size() > max_nn) {
-          std::nth_element(near.begin(), near.begin() + (max_nn - 1), near.end());
-          near.resize(max_nn);
-        }
-        if (near.size() < 3) continue;
-        // Covariance about the neighbourhood mean, relative to p for precision.
-        Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-        Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-        for (const auto& [d2, j] : near) {
-          const Eigen::Vector3d q(cx[j] - p.x(), cy[j] - p.y(), cz[j] - p.z());
-          mean += q;
-          cov.noalias() += q * q.transpose();
-        }
-        const double inv_n = 1.0 / static_cast<double>(near.size());
-        mean *= inv_n;
-        cov = cov * inv_n - mean * mean.transpose();
-        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
-        solver.computeDirect(cov, Eigen::ComputeEigenvectors);
-        Eigen::Vector3d nrm = solver.eigenvectors().col(0);  // eigenvalues ascending
-        if (!nrm.allFinite() || nrm.norm() == 0) continue;
-        nrm.normalize();
-        if (options.orient_towards && nrm.dot(options.orient_towards->cast<double>() - p.cast<double>()) < 0) nrm = -nrm;
-        normals[order[k]] = nrm.cast<float>();
+        rb = re;
       }
     }
   }, 16);

@@ -12,14 +12,16 @@ namespace vitrine::cloud {
 
 struct VoxelDownsampleOptions {
   double voxel_size = 0.01;  // edge of a voxel (cloud units)
+  int threads = 0;           // <= 0: all cores (the result does not depend on it)
   void Check() const;
 };
 
 // One point per occupied voxel: the centroid of its points, the rounded mean
 // colour and the normalised mean normal. Voxels are anchored like Open3D's
 // PointCloud::VoxelDownSample (grid origin = min bound - voxel/2, same floor in
-// double precision), so the voxels and centroids are the same; points come out
-// in order of each voxel's first point.
+// double precision) and each voxel's sums are added in point order as Open3D
+// adds them, so the voxels and centroids are the same; points come out in order
+// of each voxel's first point.
 PointCloud VoxelDownsample(const PointCloud& cloud, const VoxelDownsampleOptions& options);
 
 struct RadiusOutlierOptions {

@@ -84,6 +84,28 @@ TEST(VoxelDownsample, SameVoxelsCentroidsAndColoursAsOpen3D) {
   }
 }
 
+TEST(VoxelDownsample, SameResultForAnyThreadCountAndSparseClouds) {
+  PointCloud cloud = SceneCloud(200000, 4);
+  // Far-apart clusters: many tiles holding a few points each.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> far(-50, 50);
+  for (int i = 0; i < 3000; ++i) {
+    cloud.points.emplace_back(far(rng), far(rng), far(rng));
+    cloud.colors.push_back({1, 2, 3});
+  }
+  VoxelDownsampleOptions one{0.01};
+  one.threads = 1;
+  VoxelDownsampleOptions two = one;
+  two.threads = 2;
+  const PointCloud a = VoxelDownsample(cloud, one), b = VoxelDownsample(cloud, two);
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(a.points, b.points);
+  EXPECT_EQ(a.colors, b.colors);
+  EXPECT_EQ(a.size(), ToOpen3D(cloud).VoxelDownSample(0.01)->points_.size());
+  // Output order: by each voxel's first point, so the first point's voxel comes first.
+  EXPECT_LT((a.points[0] - cloud.points[0]).norm(), 0.02f);
+}
+
 TEST(VoxelDownsample, ExactCentroidsOnAKnownGrid) {
   PointCloud cloud;
   cloud.points = {{0, 0, 0}, {0.2f, 0.2f, 0.2f}, {1, 1, 1}};
@@ -126,6 +148,18 @@ TEST(Normals, MatchOpen3DAndOrientTowardsViewpoint) {
   }
   // Ties among equidistant 30th neighbours may differ; everything else agrees.
   EXPECT_GT(agree, ours.size() * 995 / 1000) << agree << " of " << ours.size();
+  // Same eigen-solver as Open3D (FastEigen3x3), so even the arbitrary signs agree, and
+  // the typical angle is at rounding level.
+  std::size_t same_sign = 0;
+  std::vector<double> angle;
+  for (std::size_t i = 0; i < ours.size(); ++i) {
+    const double d = ours[i].cast<double>().dot(o3d.normals_[i]);
+    same_sign += d > 0.999;
+    angle.push_back(std::acos(std::min(1.0, std::abs(d))));
+  }
+  EXPECT_GT(same_sign, ours.size() * 99 / 100);
+  std::nth_element(angle.begin(), angle.begin() + angle.size() / 2, angle.end());
+  EXPECT_LT(angle[angle.size() / 2], 1e-5);
   // Floor points (z = 0.5, x,y in [0,2]) seen from above get +z normals.
   opt.orient_towards = Eigen::Vector3f(1, 1, 5);
   const auto oriented = EstimateNormals(cloud, opt);

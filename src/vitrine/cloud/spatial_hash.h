@@ -43,6 +43,12 @@ class CellMap {
       i = (i + 1) & mask_;
     }
   }
+  // Starts loading the slot where `key` is probed first (a lookup soon after then hits the cache).
+  void Prefetch(std::uint64_t key) const {
+    const std::size_t i = Hash(key) & mask_;
+    __builtin_prefetch(&keys_[i]);
+    __builtin_prefetch(&values_[i]);
+  }
   // Removes `key` (backward-shift deletion keeps probing correct); true when it was present.
   bool Erase(std::uint64_t key);
   std::size_t size() const { return size_; }

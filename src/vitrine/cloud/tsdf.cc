@@ -164,6 +164,8 @@ void TsdfVolume::Integrate(const cv::Mat& depth, const cv::Mat& color, const Pin
   const Eigen::Vector3f step_x = Rcw.col(0) * vs;
   const float max_w = options_.max_weight;
   const bool has_color = !color.empty();
+  const float cols_f = static_cast<float>(depth.cols), rows_f = static_cast<float>(depth.rows);
+  const bool has_mask = !mask.empty();
   ParallelFor(static_cast<int>(active.size()), options_.threads, [&](int begin, int end) {
     for (int k = begin; k < end; ++k) {
       Block& blk = *im.blocks[active[k]];
@@ -176,22 +178,25 @@ void TsdfVolume::Integrate(const cv::Mat& depth, const cv::Mat& color, const Pin
           for (int x = 0; x < kB; ++x, pc += step_x, ++vox) {
             if (pc.z() <= 0) continue;
             const float inv_z = 1.0f / pc.z();
-            const int u = static_cast<int>(std::lround(fx * pc.x() * inv_z + cx));
-            const int v = static_cast<int>(std::lround(fy * pc.y() * inv_z + cy));
-            if (u < 0 || v < 0 || u >= depth.cols || v >= depth.rows) continue;
+            // Nearest pixel: floor(x + 1/2), as a truncation once x + 1/2 is known to be
+            // >= 0 (std::lround is a libm call per voxel, a third of this loop's time).
+            const float fu = fx * pc.x() * inv_z + cx + 0.5f, fv = fy * pc.y() * inv_z + cy + 0.5f;
+            if (!(fu >= 0 && fv >= 0 && fu < cols_f && fv < rows_f)) continue;
+            const int u = static_cast<int>(fu), v = static_cast<int>(fv);
             const float d = depth.ptr<float>(v)[u];
-            if (!depth_ok(d, u, v)) continue;
+            if (!(d >= zmin && d <= zmax) || (has_mask && mask.ptr<std::uint8_t>(v)[u] == 0)) continue;
             const float sdf = d - pc.z();
             if (sdf < -trunc) continue;  // far behind the surface: unknown
             const float tsdf = std::min(1.0f, sdf / trunc);
             const float w = vox->weight;
             const float nw = w + 1.0f;
-            vox->tsdf = (vox->tsdf * w + tsdf) / nw;
+            const float inv_nw = 1.0f / nw;  // one division for the four running means
+            vox->tsdf = (vox->tsdf * w + tsdf) * inv_nw;
             if (has_color) {
               const std::uint8_t* bgr = color.ptr<std::uint8_t>(v) + 3 * u;
-              vox->r = static_cast<std::uint8_t>((vox->r * w + bgr[2]) / nw + 0.5f);
-              vox->g = static_cast<std::uint8_t>((vox->g * w + bgr[1]) / nw + 0.5f);
-              vox->b = static_cast<std::uint8_t>((vox->b * w + bgr[0]) / nw + 0.5f);
+              vox->r = static_cast<std::uint8_t>((vox->r * w + bgr[2]) * inv_nw + 0.5f);
+              vox->g = static_cast<std::uint8_t>((vox->g * w + bgr[1]) * inv_nw + 0.5f);
+              vox->b = static_cast<std::uint8_t>((vox->b * w + bgr[0]) * inv_nw + 0.5f);
             }
             vox->weight = std::min(nw, max_w);
           }

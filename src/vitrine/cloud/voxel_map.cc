@@ -1,6 +1,8 @@
 #include "vitrine/cloud/voxel_map.h"
 
+#include <chrono>
 #include <cmath>
+#include <limits>
 
 #include "vitrine/cloud/backproject.h"
 #include "vitrine/cloud/spatial_hash.h"
@@ -15,16 +17,33 @@ struct Cell {
   float n = 0;                                    // points summed (saturates, see Add)
   std::array<float, 3> rgb{0, 0, 0};              // sum of colours
   std::uint16_t hits = 0, misses = 0;  // frames that saw a point in / through the voxel
-  std::uint32_t last_insert = 0;       // Insert() call that last counted a hit
   std::uint64_t key = 0;
 };
 
+// floor() for |x| < 2^31 without a libm call (no SSE4.1 rounding in the baseline build).
+inline int FloorInt(float x) {
+  const int i = static_cast<int>(x);
+  return i - (static_cast<float>(i) > x);
+}
+
 }  // namespace
+
+// Points of one Insert() call summed per voxel.
+struct Bin {
+  Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+  float n = 0;
+  std::array<float, 3> rgb{0, 0, 0};
+  std::uint64_t key = 0;
+};
 
 struct VoxelMap::Impl {
   CellMap index{1024};
   std::vector<Cell> cells;  // dense; removal swaps the last cell into the hole
-  std::uint32_t inserts = 0;
+  // Scratch kept between calls (no per-frame allocation).
+  CellMap bin_index{4096};
+  std::vector<Bin> bins;  // the last Insert()'s points summed per voxel
+
+  void UpdateFromBins(const VoxelMapOptions& options);
 
   void Remove(std::uint32_t id) {
     index.Erase(cells[id].key);
@@ -42,6 +61,9 @@ void VoxelMapOptions::Check() const {
   ProblemList problems("voxel map options");
   problems.Require(voxel_size > 0 && std::isfinite(voxel_size), "voxel_size must be > 0");
   problems.Require(free_margin >= 0, "free_margin must be >= 0");
+  problems.Require(noise_sigmas >= 0, "noise_sigmas must be >= 0");
+  problems.Require(free_window >= 1, "free_window must be >= 1");
+  problems.Require(min_misses >= 1, "min_misses must be >= 1");
   problems.Require(min_hits >= 1, "min_hits must be >= 1");
   problems.Require(max_count >= 1 && max_count <= 65535, "max_count must be in [1, 65535]");
   problems.Require(miss_ratio > 0, "miss_ratio must be > 0");
@@ -61,70 +83,167 @@ std::size_t VoxelMap::MemoryBytes() const { return impl_->cells.capacity() * siz
 void VoxelMap::Insert(const std::vector<Eigen::Vector3f>& points, const std::vector<Rgb>& colors) {
   if (!colors.empty() && colors.size() != points.size()) throw InputError("map insert", "colour count differs from point count");
   const float inv = static_cast<float>(1.0 / options_.voxel_size);
-  const float cap = static_cast<float>(options_.max_count);
   Impl& im = *impl_;
-  const std::uint32_t insert_id = ++im.inserts;
+  // 1. Sum the points per voxel in a small frame-sized table: neighbouring pixels fall
+  // in the same voxel, so the big map is then touched once per voxel, not per point.
+  im.bin_index.Clear();
+  im.bins.clear();
   std::uint64_t last_key = ~0ull;
-  std::uint32_t id = 0;
+  std::uint32_t bin = 0;
   for (std::size_t i = 0; i < points.size(); ++i) {
     const Eigen::Vector3f s = points[i] * inv;
     if (!(s.cwiseAbs().maxCoeff() < kMaxCellIndex - 1)) continue;  // non-finite or off the grid
-    const std::uint64_t key = PackCell(static_cast<int>(std::floor(s.x())), static_cast<int>(std::floor(s.y())),
-                                       static_cast<int>(std::floor(s.z())));
+    const std::uint64_t key = PackCell(FloorInt(s.x()), FloorInt(s.y()), FloorInt(s.z()));
     if (key != last_key) {
       last_key = key;
-      id = im.index.FindOrInsert(key, static_cast<std::uint32_t>(im.cells.size()));
-      if (id == im.cells.size()) {
-        im.cells.emplace_back();
-        im.cells.back().key = key;
-      }
+      bin = im.bin_index.FindOrInsert(key, static_cast<std::uint32_t>(im.bins.size()));
+      if (bin == im.bins.size()) im.bins.emplace_back().key = key;
     }
-    Cell& c = im.cells[id];
-    if (c.n >= cap) {  // saturate: keep the mean, make room for new evidence
-      const float k = (cap - 1) / c.n;
-      c.sum *= k;
-      for (auto& v : c.rgb) v *= k;
-      c.n = cap - 1;
-    }
-    c.sum += points[i];
-    c.n += 1;
+    Bin& b = im.bins[bin];
+    b.sum += points[i];
+    b.n += 1;
     if (!colors.empty()) {
-      c.rgb[0] += colors[i].r;
-      c.rgb[1] += colors[i].g;
-      c.rgb[2] += colors[i].b;
-    }
-    if (c.last_insert != insert_id) {
-      c.last_insert = insert_id;
-      if (c.hits < options_.max_count) ++c.hits;
+      b.rgb[0] += colors[i].r;
+      b.rgb[1] += colors[i].g;
+      b.rgb[2] += colors[i].b;
     }
   }
+  // 2. One update per touched voxel; each counts one hit for this frame.
+  im.UpdateFromBins(options_);
+}
+
+void VoxelMap::InsertBinsOf(const VoxelMap& finer) {
+  // The finer map's last frame, already summed per (smaller) voxel: re-binning those
+  // sums costs a fraction of binning the points again. Bin centroids lie inside their
+  // voxels, which for voxel sizes that divide this map's lie in one voxel here.
+  const float inv = static_cast<float>(1.0 / options_.voxel_size);
+  Impl& im = *impl_;
+  im.bin_index.Clear();
+  im.bins.clear();
+  for (const Bin& f : finer.impl_->bins) {
+    const Eigen::Vector3f s = f.sum * (inv / f.n);
+    if (!(s.cwiseAbs().maxCoeff() < kMaxCellIndex - 1)) continue;
+    const std::uint64_t key = PackCell(FloorInt(s.x()), FloorInt(s.y()), FloorInt(s.z()));
+    const std::uint32_t bin = im.bin_index.FindOrInsert(key, static_cast<std::uint32_t>(im.bins.size()));
+    if (bin == im.bins.size()) im.bins.emplace_back().key = key;
+    Bin& b = im.bins[bin];
+    b.sum += f.sum;
+    b.n += f.n;
+    for (int k = 0; k < 3; ++k) b.rgb[k] += f.rgb[k];
+  }
+  im.UpdateFromBins(options_);
+}
+
+void VoxelMap::Impl::UpdateFromBins(const VoxelMapOptions& options) {
+  const float cap = static_cast<float>(options.max_count);
+  // The map's voxels are spread over megabytes: two prefetch stages, the index slot 16
+  // bins ahead, then (its slot now cached) the voxel 8 bins ahead, so that the updates
+  // below mostly hit the cache.
+  const std::size_t nb = bins.size();
+  for (std::size_t bi = 0; bi < nb; ++bi) {
+    if (bi + 16 < nb) index.Prefetch(bins[bi + 16].key);
+    if (bi + 8 < nb) {
+      const std::uint32_t ahead = index.Find(bins[bi + 8].key);
+      if (ahead != CellMap::kNone) __builtin_prefetch(&cells[ahead], 1);
+    }
+    const Bin& b = bins[bi];
+    const std::uint32_t id = index.FindOrInsert(b.key, static_cast<std::uint32_t>(cells.size()));
+    if (id == cells.size()) {
+      cells.emplace_back();
+      cells.back().key = b.key;
+    }
+    Cell& c = cells[id];
+    // Saturate: keep the mean, make room for the new evidence (at most `cap` points' worth).
+    const float room = std::max(cap - b.n, 0.0f);
+    if (c.n > room) {
+      const float k = room / c.n;
+      c.sum *= k;
+      for (auto& v : c.rgb) v *= k;
+      c.n = room;
+    }
+    const float take = b.n > cap ? cap / b.n : 1.0f;  // a bin alone above the cap: scaled down
+    c.sum += b.sum * take;
+    c.n += b.n * take;
+    for (int k = 0; k < 3; ++k) c.rgb[k] += b.rgb[k] * take;
+    if (c.hits < options.max_count) ++c.hits;
+  }
+}
+
+void PoolDepth(const cv::Mat& depth, const cv::Mat& mask, int w, PooledDepth& out) {
+  if (depth.type() != CV_32FC1) throw InputError("depth", "must be CV_32F metres");
+  if (!mask.empty() && (mask.size() != depth.size() || mask.type() != CV_8UC1)) {
+    throw InputError("mask", "must be 8-bit single channel with the depth map's size");
+  }
+  if (w < 1) throw OptionsError("depth pooling window must be >= 1");
+  out.window = w;
+  const int pw = depth.cols / w, ph = depth.rows / w;
+  out.nearest.create(ph, pw, CV_32F);
+  ParallelFor(ph, 0, [&](int begin, int end) {
+    for (int by = begin; by < end; ++by) {
+      float* o = out.nearest.ptr<float>(by);
+      for (int bx = 0; bx < pw; ++bx) o[bx] = std::numeric_limits<float>::infinity();
+      for (int y = by * w; y < (by + 1) * w; ++y) {
+        const float* d = depth.ptr<float>(y);
+        const std::uint8_t* m = mask.empty() ? nullptr : mask.ptr<std::uint8_t>(y);
+        for (int bx = 0; bx < pw; ++bx) {
+          float lo = o[bx];
+          for (int x = bx * w; x < (bx + 1) * w; ++x) {
+            const float z = (m && m[x] == 0) || !(d[x] > 0) || !std::isfinite(d[x]) ? 0.0f : d[x];
+            lo = std::min(lo, z);
+          }
+          o[bx] = lo;
+        }
+      }
+    }
+  }, 8);
 }
 
 std::size_t VoxelMap::CarveFreeSpace(const cv::Mat& depth, const PinholeCamera& camera,
                                      const Eigen::Isometry3d& world_from_camera, const cv::Mat& mask) {
-  if (depth.type() != CV_32FC1) throw InputError("depth", "must be CV_32F metres");
+  PooledDepth pooled;
+  PoolDepth(depth, mask, options_.free_window, pooled);
+  return CarveFreeSpace(pooled, camera, world_from_camera);
+}
+
+std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCamera& camera,
+                                     const Eigen::Isometry3d& world_from_camera) {
+  // The test uses the depth pooled into blocks keeping the *nearest* sample (0 when any
+  // sample is missing or masked): a voxel is seen free only when every ray near its
+  // pixel passes well behind it. Per-pixel tests removed voxels at depth edges (a
+  // foreground border seen past by the neighbouring background pixel) only to re-add
+  // them next frame; the blocks also sample the rays sparsely.
   Impl& im = *impl_;
+  const int w = pooled.window;
+  const int pw = pooled.nearest.cols, ph = pooled.nearest.rows;
+  if (pw == 0 || ph == 0) return 0;
   const Eigen::Isometry3f cam_from_world = world_from_camera.inverse().cast<float>();
+  const Eigen::Matrix3f R = cam_from_world.linear();
+  const Eigen::Vector3f t = cam_from_world.translation();
+  const float fx = static_cast<float>(camera.fx / w), fy = static_cast<float>(camera.fy / w);
+  // Pixel centres at integer coordinates: pixel u lies in block floor((u + 0.5) / w).
+  const float cx = static_cast<float>((camera.cx + 0.5) / w), cy = static_cast<float>((camera.cy + 0.5) / w);
   const float margin = static_cast<float>(options_.free_margin);
+  const float sigmas = static_cast<float>(options_.noise_sigmas);
   const int n = static_cast<int>(im.cells.size());
   std::vector<std::uint8_t> remove(n, 0);
   ParallelFor(n, 0, [&](int begin, int end) {
     for (int i = begin; i < end; ++i) {
       Cell& c = im.cells[i];
-      const Eigen::Vector3f p = cam_from_world * (c.sum / c.n);
-      if (p.z() <= 0) continue;
-      const int u = static_cast<int>(std::lround(camera.fx * p.x() / p.z() + camera.cx));
-      const int v = static_cast<int>(std::lround(camera.fy * p.y() / p.z() + camera.cy));
-      if (u < 0 || v < 0 || u >= depth.cols || v >= depth.rows) continue;
-      if (!mask.empty() && mask.at<std::uint8_t>(v, u) == 0) continue;
-      const float d = depth.at<float>(v, u);
-      if (!(d > 0) || !std::isfinite(d)) continue;
-      if (d > p.z() + margin) {  // the camera sees past this voxel: it is free now
+      const Eigen::Vector3f p = R * (c.sum * (1.0f / c.n)) + t;
+      if (!(p.z() > 0)) continue;
+      const float inv_z = 1.0f / p.z();
+      const float fu = fx * p.x() * inv_z + cx, fv = fy * p.y() * inv_z + cy;
+      if (!(fu >= 0 && fv >= 0 && fu < pw && fv < ph)) continue;
+      const float d = pooled.nearest.ptr<float>(static_cast<int>(fv))[static_cast<int>(fu)];
+      if (!(d > 0)) continue;  // no depth, or masked
+      const float zq = p.z() - 0.4f;
+      const float sigma = 0.0012f + 0.0019f * zq * zq;
+      if (d > p.z() + std::max(margin, sigmas * sigma)) {  // the camera sees past this voxel: free now
         if (c.misses < options_.max_count) ++c.misses;
-        if (c.misses > options_.miss_ratio * c.hits) remove[i] = 1;
+        if (c.misses >= options_.min_misses && c.misses > options_.miss_ratio * c.hits) remove[i] = 1;
       }
     }
-  }, 1024);
+  }, 4096);
   std::size_t removed = 0;
   for (int i = n - 1; i >= 0; --i) {  // from the back: swapped-in cells were already checked
     if (remove[i]) {
@@ -180,20 +299,39 @@ LocalGlobalMap::LocalGlobalMap(const LocalGlobalMapOptions& options)
 
 void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const PinholeCamera& camera,
                               const Eigen::Isometry3d& world_from_camera, const cv::Mat& mask) {
+  using Clock = std::chrono::steady_clock;
+  auto t0 = Clock::now();
+  auto lap = [&t0](double& into) {
+    const auto t1 = Clock::now();
+    into += std::chrono::duration<double>(t1 - t0).count();
+    t0 = t1;
+  };
+  MapTimings& sec = stats_.seconds;
   BackprojectOptions bp;
   bp.min_depth = options_.min_depth;
   bp.max_depth = options_.max_depth;
   bp.stride = options_.stride;
-  const PointCloud points = DepthToCloud(depth, color, camera, bp, mask, world_from_camera);
-  cv::Mat depth_f;
-  if (depth.type() == CV_32F) depth_f = depth;
-  else depth.convertTo(depth_f, CV_32F, depth.type() == CV_16U ? 1e-3 : 1.0);
-  if (options_.carve_free_space && stats_.frames > 0) {
-    stats_.removed_free += local_.CarveFreeSpace(depth_f, camera, world_from_camera, mask);
-    stats_.removed_free += global_.CarveFreeSpace(depth_f, camera, world_from_camera, mask);
+  DepthToCloudInto(depth, color, camera, bp, mask, world_from_camera, frame_points_);
+  const cv::Mat* depth_f = &depth;
+  if (depth.type() != CV_32F) {
+    depth.convertTo(depth_f_, CV_32F, depth.type() == CV_16U ? 1e-3 : 1.0);
+    depth_f = &depth_f_;
   }
-  local_.Insert(points.points, points.colors);
-  global_.Insert(points.points, points.colors);
+  lap(sec.backproject);
+  if (options_.carve_free_space && stats_.frames > 0) {
+    PoolDepth(*depth_f, mask, options_.local.free_window, pooled_);
+    stats_.removed_free += local_.CarveFreeSpace(pooled_, camera, world_from_camera);
+    lap(sec.carve_local);
+    if (options_.global.free_window != options_.local.free_window) {
+      PoolDepth(*depth_f, mask, options_.global.free_window, pooled_);
+    }
+    stats_.removed_free += global_.CarveFreeSpace(pooled_, camera, world_from_camera);
+    lap(sec.carve_global);
+  }
+  local_.Insert(frame_points_.points, frame_points_.colors);
+  lap(sec.insert_local);
+  global_.InsertBinsOf(local_);
+  lap(sec.insert_global);
   ++stats_.frames;
   const Eigen::Isometry3d delta = keyframe_.inverse() * world_from_camera;
   const double angle = Eigen::AngleAxisd(delta.linear()).angle() * 180.0 / M_PI;
@@ -203,6 +341,7 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
     ++stats_.keyframes;
     local_.KeepWithin(keyframe_.translation().cast<float>(), options_.local_radius);
   }
+  lap(sec.keyframe);
 }
 
 MapStats LocalGlobalMap::stats() const {

@@ -5,9 +5,12 @@
 // Each map is a hash of voxels holding a running centroid, mean colour and hit /
 // miss counts, so memory grows with the volume observed, never with the number
 // of frames. Moving objects are kept out twice over: pixels under a person mask
-// never enter, and voxels that a later frame sees through (the measured depth
-// along the ray is clearly behind the voxel) collect misses and are removed once
-// misses outweigh hits.
+// never enter, and voxels that later frames see through (the measured depth around
+// the voxel's pixel is clearly behind it, beyond the depth noise) collect misses and
+// are removed once misses outweigh hits and have been seen several times.
+//
+// Per frame, points are first summed per voxel of the frame, so each touched map
+// voxel is updated once, not once per point.
 #include <Eigen/Geometry>
 #include <memory>
 #include <opencv2/core.hpp>
@@ -19,12 +22,27 @@ namespace vitrine::cloud {
 
 struct VoxelMapOptions {
   double voxel_size = 0.01;     // metres
-  double free_margin = 0.05;    // a voxel counts as seen free when the depth along its ray is this much farther
+  // A voxel counts as seen free when every depth sample in a small window around its
+  // pixel is farther than the voxel by max(free_margin, noise_sigmas * sigma(z)), with
+  // sigma(z) = 0.0012 + 0.0019 (z - 0.4)^2 m (Kinect-type depth noise, Nguyen et al. 2012).
+  double free_margin = 0.05;
+  double noise_sigmas = 3.0;
+  int free_window = 4;          // the window (pixels, square); also the ray sampling step
   int min_hits = 1;             // voxels with fewer hits are not output
+  int min_misses = 2;           // a voxel must be seen free at least this often before removal
   int max_count = 1000;         // hit/miss counts saturate here (keeps old evidence revisable)
   double miss_ratio = 1.0;      // removed when misses > miss_ratio * hits
   void Check() const;
 };
+
+// A depth frame pooled into window x window blocks keeping the nearest sample (0 when
+// any sample of the block is missing or masked), for the free-space test.
+struct PooledDepth {
+  cv::Mat nearest;  // CV_32F, (rows / window) x (cols / window)
+  int window = 1;
+};
+// Throws InputError for a depth map that is not CV_32F or a mask of another size/type.
+void PoolDepth(const cv::Mat& depth, const cv::Mat& mask, int window, PooledDepth& out);
 
 class VoxelMap {
  public:
@@ -33,14 +51,21 @@ class VoxelMap {
   VoxelMap(VoxelMap&&) noexcept;
   VoxelMap& operator=(VoxelMap&&) noexcept;
 
-  // Adds world points (with optional colours, same count).
+  // Adds world points (with optional colours, same count) seen in one frame: each
+  // voxel they touch gains one hit.
   void Insert(const std::vector<Eigen::Vector3f>& points, const std::vector<Rgb>& colors);
-  // Free-space test of every voxel against a depth frame (CV_32F metres); voxels
-  // seen through collect a miss, voxels observed at their depth a hit. Pixels
-  // where `mask` is 0 are ignored (a person in front does not make voxels free).
-  // Returns the number of voxels removed.
+  // Inserts the points of `finer`'s last Insert() (as summed per voxel there); for a
+  // coarser map whose voxel size is a multiple of finer's, this equals inserting them.
+  void InsertBinsOf(const VoxelMap& finer);
+  // Free-space test of every voxel against a depth frame (CV_32F metres): voxels
+  // seen through collect a miss. Pixels where `mask` is 0 are ignored (a person in
+  // front does not make voxels free). Returns the number of voxels removed.
   std::size_t CarveFreeSpace(const cv::Mat& depth, const PinholeCamera& camera, const Eigen::Isometry3d& world_from_camera,
                              const cv::Mat& mask = {});
+  // The same with the frame already pooled (pooled.window is used instead of
+  // options().free_window), so several maps can share one pooling.
+  std::size_t CarveFreeSpace(const PooledDepth& pooled, const PinholeCamera& camera,
+                             const Eigen::Isometry3d& world_from_camera);
   // Drops voxels farther than `radius` from `centre`; returns how many.
   std::size_t KeepWithin(const Eigen::Vector3f& centre, double radius);
 
@@ -67,9 +92,19 @@ struct LocalGlobalMapOptions {
   void Check() const;
 };
 
+// Seconds spent per stage of AddFrame, summed over frames.
+struct MapTimings {
+  double backproject = 0;   // depth -> world points
+  double carve_local = 0, carve_global = 0;    // free-space tests
+  double insert_local = 0, insert_global = 0;  // binning + map updates
+  double keyframe = 0;      // local-map cropping at new keyframes
+  double total() const { return backproject + carve_local + carve_global + insert_local + insert_global + keyframe; }
+};
+
 struct MapStats {
   std::size_t frames = 0, keyframes = 0, local_voxels = 0, global_voxels = 0, memory_bytes = 0;
   std::size_t removed_free = 0;  // voxels removed as seen-through (moving objects)
+  MapTimings seconds;
 };
 
 class LocalGlobalMap {
@@ -91,6 +126,9 @@ class LocalGlobalMap {
   VoxelMap local_, global_;
   Eigen::Isometry3d keyframe_ = Eigen::Isometry3d::Identity();
   MapStats stats_;
+  PointCloud frame_points_;  // reused between frames (no per-frame allocation)
+  cv::Mat depth_f_;
+  PooledDepth pooled_;
 };
 
 }  // namespace vitrine::cloud
