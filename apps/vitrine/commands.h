@@ -26,5 +26,6 @@ void RegisterSurveyCommands(CLI::App& app);     // survey analyze
 void RegisterTwinCommands(CLI::App& app);       // mapping, yaw, twin
 void RegisterEvalStereoCommand(CLI::App& app);  // eval stereo
 void RegisterDetectCommands(CLI::App& app);     // detect, eval detect, dataset convert|filter
+void RegisterRenderCommand(CLI::App& app);      // render (pictures of clouds and meshes)
 
 }  // namespace vitrine::app

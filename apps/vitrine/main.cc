@@ -28,6 +28,7 @@ int main(int argc, char** argv) {
   vitrine::app::RegisterEvalStereoCommand(app);
   vitrine::app::RegisterStereoCommands(app);
   vitrine::app::RegisterTwinCommands(app);
+  vitrine::app::RegisterRenderCommand(app);
   // Other areas add their Register*Command(s) call here.
 
   try {
