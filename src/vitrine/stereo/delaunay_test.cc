@@ -74,6 +74,93 @@ TEST(Delaunay, DuplicatesAreMerged) {
   EXPECT_EQ(v, (std::set<int>{0, 1, 2}));
 }
 
+// Hull vertices including points on hull edges (the triangulation keeps them as vertices).
+int HullPointCount(const std::vector<cv::Point2f>& p) {
+  int h = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    // p[i] is on the hull when some closed half-plane through it holds every point: test
+    // the directions towards every other point's perpendiculars (small n only).
+    bool on_hull = false;
+    for (size_t j = 0; j < p.size() && !on_hull; ++j) {
+      if (p[j] == p[i]) continue;
+      for (int side : {-1, 1}) {
+        bool all = true;
+        for (size_t k = 0; k < p.size() && all; ++k) all = side * Cross(p[i], p[j], p[k]) >= 0;
+        on_hull = on_hull || all;
+      }
+    }
+    h += on_hull;
+  }
+  return h;
+}
+
+void CheckDelaunay(const std::vector<cv::Point2f>& p, const std::vector<Triangle>& tris) {
+  std::set<std::pair<float, float>> distinct;
+  for (const auto& q : p) distinct.insert({q.x, q.y});
+  const int n = static_cast<int>(distinct.size());
+  // Triangle count of a triangulation whose vertices are all the points: 2n - 2 - h.
+  std::vector<cv::Point2f> uniq;
+  for (const auto& [x, y] : distinct) uniq.emplace_back(x, y);
+  EXPECT_EQ(static_cast<int>(tris.size()), 2 * n - 2 - HullPointCount(uniq));
+  std::set<int> used;
+  for (const auto& t : tris) {
+    EXPECT_GT(Cross(p[t[0]], p[t[1]], p[t[2]]), 0);
+    for (int k : t) used.insert(k);
+    for (const auto& q : uniq) ASSERT_FALSE(InCircle(p[t[0]], p[t[1]], p[t[2]], q)) << "empty circumcircle violated";
+  }
+  EXPECT_EQ(static_cast<int>(used.size()), n);  // every distinct point is a vertex
+}
+
+TEST(Delaunay, RandomSetsSatisfyTheEmptyCircleAndCountProperties) {
+  std::mt19937 rng(11);
+  for (int trial = 0; trial < 20; ++trial) {
+    const int n = 3 + trial * 7;
+    // Small integer ranges give many duplicates, collinear and co-circular points.
+    const int range = trial % 2 ? 12 : 1000;
+    std::uniform_int_distribution<int> d(0, range);
+    std::vector<cv::Point2f> p;
+    for (int i = 0; i < n; ++i) p.emplace_back(float(d(rng)), float(d(rng)));
+    CheckDelaunay(p, DelaunayTriangulate(p));
+  }
+}
+
+TEST(Delaunay, NonIntegerCoordinates) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> d(-3.f, 7.f);
+  std::vector<cv::Point2f> p;
+  for (int i = 0; i < 200; ++i) p.emplace_back(d(rng), d(rng));
+  const auto tris = DelaunayTriangulate(p);
+  EXPECT_EQ(tris.size(), size_t(2 * 200 - 2 - HullPointCount(p)));
+  for (const auto& t : tris) EXPECT_GT(Cross(p[t[0]], p[t[1]], p[t[2]]), 0);
+}
+
+TEST(Delaunay, CollinearPointsOnTheHullAreKept) {
+  // A 5x5 block plus collinear points along its bottom edge and a far line.
+  std::vector<cv::Point2f> p;
+  for (int i = 0; i <= 4; ++i)
+    for (int j = 0; j <= 4; ++j) p.emplace_back(j * 10.f, i * 10.f);
+  for (int j = 0; j <= 8; ++j) p.emplace_back(j * 5.f, 80.f);
+  CheckDelaunay(p, DelaunayTriangulate(p));
+  EXPECT_TRUE(DelaunayTriangulate({{0, 5}, {3, 5}, {9, 5}, {1, 5}, {3, 5}}).empty());  // one horizontal line
+  EXPECT_TRUE(DelaunayTriangulate({{2, 0}, {2, 7}, {2, 3}}).empty());                  // vertical
+}
+
+TEST(Delaunay, SupportGridSizedInput) {
+  // ~10k points of a 5-px grid with gaps, as the support matcher produces.
+  std::mt19937 rng(3);
+  std::vector<cv::Point2f> p;
+  for (int v = 2; v < 375; v += 5)
+    for (int u = 2; u < 1242; u += 5)
+      if (rng() % 10 < 6) p.emplace_back(float(u), float(v));
+  const auto tris = DelaunayTriangulate(p);
+  double area = 0;
+  for (const auto& t : tris) area += Cross(p[t[0]], p[t[1]], p[t[2]]) / 2;
+  EXPECT_NEAR(area, HullArea(p), 1e-6 * HullArea(p));
+  // Spot-check the empty-circle property on a sample of triangles.
+  for (size_t k = 0; k < tris.size(); k += 97)
+    for (const auto& q : p) ASSERT_FALSE(InCircle(p[tris[k][0]], p[tris[k][1]], p[tris[k][2]], q));
+}
+
 TEST(Delaunay, NonFiniteInputIsAnError) {
   EXPECT_THROW(DelaunayTriangulate({{0, 0}, {1, 0}, {0, std::numeric_limits<float>::quiet_NaN()}}), std::exception);
 }

@@ -145,9 +145,12 @@ void DescriptorImage::Resize(int width, int height) {
   if (width == width_ && height == height_ && data_ != nullptr) return;
   width_ = width;
   height_ = height;
-  storage_.resize(static_cast<size_t>(width) * height * kDescriptorBytes + 64);
+  // Fresh storage each time the size changes, so the guards are zero (resize() on a
+  // reused vector would keep old contents in them).
+  std::vector<uint8_t>().swap(storage_);
+  storage_.resize((static_cast<size_t>(width) * height + 2 * kDescriptorGuard) * kDescriptorBytes + 64);
   const uintptr_t p = reinterpret_cast<uintptr_t>(storage_.data());
-  data_ = storage_.data() + ((64 - (p % 64)) % 64);
+  data_ = storage_.data() + ((64 - (p % 64)) % 64) + static_cast<size_t>(kDescriptorGuard) * kDescriptorBytes;
 }
 
 DescriptorImage ComputeDescriptors(const cv::Mat& gray, int threads, double scale) {
@@ -168,19 +171,40 @@ void ComputeDescriptors(const cv::Mat& gray, DescriptorImage& desc, int threads,
   for (int g = -1020; g <= 1020; ++g) lut[g + 1020] = static_cast<uint8_t>(std::clamp(static_cast<int>(std::lrint(128 + scale * g)), 0, 255));
   auto src_row = [&](int y) { return gray.ptr<uint8_t>(std::clamp(y, 0, h - 1)); };
   ParallelFor(ph, threads, [&](int begin, int end) {
-    std::vector<int16_t> line(static_cast<size_t>(w) + 2);
     for (int py = begin; py < end; ++py) {
       const int y = std::clamp(py - kPad, 0, h - 1);
       const uint8_t *r0 = src_row(y - 1), *r1 = src_row(y), *r2 = src_row(y + 1);
       uint8_t* ou = &du[static_cast<size_t>(py) * pw + kPad];
       uint8_t* ov = &dv[static_cast<size_t>(py) * pw + kPad];
-      for (int x = 0; x < w; ++x) {
+      auto pixel = [&](int x) {
         const int xl = x > 0 ? x - 1 : 0, xr = x < w - 1 ? x + 1 : w - 1;
         const int gx = (r0[xr] - r0[xl]) + 2 * (r1[xr] - r1[xl]) + (r2[xr] - r2[xl]);
         const int gy = (r2[xl] + 2 * r2[x] + r2[xr]) - (r0[xl] + 2 * r0[x] + r0[xr]);
         ou[x] = lut[gx + 1020];
         ov[x] = lut[gy + 1020];
+      };
+      int x = 0;
+      pixel(x++);
+#if defined(__SSE2__)
+      // Interior pixels 8 at a time in 16-bit arithmetic (exact: |g| <= 1020); the table
+      // lookup stays scalar.
+      alignas(16) int16_t gxs[8], gys[8];
+      const __m128i zero = _mm_setzero_si128();
+      auto load = [&](const uint8_t* p) { return _mm_unpacklo_epi8(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p)), zero); };
+      for (; x + 9 <= w; x += 8) {
+        const __m128i a0 = load(r0 + x - 1), b0 = load(r0 + x), c0 = load(r0 + x + 1);
+        const __m128i a1 = load(r1 + x - 1), c1 = load(r1 + x + 1);
+        const __m128i a2 = load(r2 + x - 1), b2 = load(r2 + x), c2 = load(r2 + x + 1);
+        const __m128i d1 = _mm_sub_epi16(c1, a1);
+        const __m128i gx = _mm_add_epi16(_mm_add_epi16(_mm_sub_epi16(c0, a0), _mm_add_epi16(d1, d1)), _mm_sub_epi16(c2, a2));
+        const __m128i s2 = _mm_add_epi16(_mm_add_epi16(a2, c2), _mm_add_epi16(b2, b2));
+        const __m128i s0 = _mm_add_epi16(_mm_add_epi16(a0, c0), _mm_add_epi16(b0, b0));
+        _mm_store_si128(reinterpret_cast<__m128i*>(gxs), _mm_add_epi16(gx, _mm_set1_epi16(1020)));
+        _mm_store_si128(reinterpret_cast<__m128i*>(gys), _mm_add_epi16(_mm_sub_epi16(s2, s0), _mm_set1_epi16(1020)));
+        for (int k = 0; k < 8; ++k) ou[x + k] = lut[gxs[k]], ov[x + k] = lut[gys[k]];
       }
+#endif
+      for (; x < w; ++x) pixel(x);
       for (int k = 1; k <= kPad; ++k) {
         ou[-k] = ou[0], ou[w - 1 + k] = ou[w - 1];
         ov[-k] = ov[0], ov[w - 1 + k] = ov[w - 1];
@@ -195,8 +219,40 @@ void ComputeDescriptors(const cv::Mat& gray, DescriptorImage& desc, int threads,
     for (int v = begin; v < end; ++v) {
       const uint8_t* cu = &du[static_cast<size_t>(v + kPad) * pw + kPad];
       const uint8_t* cv = &dv[static_cast<size_t>(v + kPad) * pw + kPad];
-      uint8_t* d = desc.at(0, v);
-      for (int u = 0; u < w; ++u, d += kDescriptorBytes) {
+      int u = 0;
+#if defined(__SSE2__)
+      // 16 pixels at a time: row k of a 16x16 byte block is descriptor byte k of the 16
+      // pixels (one unaligned load each); a transpose makes the rows descriptors.
+      const uint8_t* srcs[16];
+      for (int k = 0; k < 9; ++k) srcs[k] = cu + off_u[k];
+      for (int k = 0; k < 7; ++k) srcs[9 + k] = cv + off_v[k];
+      for (; u + 16 <= w; u += 16) {
+        __m128i a[16], b[16], c[16], e[16];
+        for (int k = 0; k < 16; ++k) a[k] = _mm_loadu_si128(reinterpret_cast<const __m128i*>(srcs[k] + u));
+        for (int i = 0; i < 8; ++i) {
+          b[2 * i] = _mm_unpacklo_epi8(a[2 * i], a[2 * i + 1]);      // pixels 0..7, rows 2i, 2i+1
+          b[2 * i + 1] = _mm_unpackhi_epi8(a[2 * i], a[2 * i + 1]);  // pixels 8..15
+        }
+        for (int g = 0; g < 4; ++g) {  // rows 4g..4g+3, 4 pixels per vector
+          c[4 * g + 0] = _mm_unpacklo_epi16(b[4 * g], b[4 * g + 2]);
+          c[4 * g + 1] = _mm_unpackhi_epi16(b[4 * g], b[4 * g + 2]);
+          c[4 * g + 2] = _mm_unpacklo_epi16(b[4 * g + 1], b[4 * g + 3]);
+          c[4 * g + 3] = _mm_unpackhi_epi16(b[4 * g + 1], b[4 * g + 3]);
+        }
+        for (int hh = 0; hh < 2; ++hh)  // rows 8h..8h+7, 2 pixels per vector
+          for (int q = 0; q < 4; ++q) {
+            e[8 * hh + 2 * q] = _mm_unpacklo_epi32(c[8 * hh + q], c[8 * hh + 4 + q]);
+            e[8 * hh + 2 * q + 1] = _mm_unpackhi_epi32(c[8 * hh + q], c[8 * hh + 4 + q]);
+          }
+        __m128i* d = reinterpret_cast<__m128i*>(desc.at(u, v));
+        for (int q = 0; q < 8; ++q) {
+          _mm_store_si128(d + 2 * q, _mm_unpacklo_epi64(e[q], e[8 + q]));
+          _mm_store_si128(d + 2 * q + 1, _mm_unpackhi_epi64(e[q], e[8 + q]));
+        }
+      }
+#endif
+      uint8_t* d = desc.at(u, v);
+      for (; u < w; ++u, d += kDescriptorBytes) {
         for (int k = 0; k < 9; ++k) d[k] = cu[u + off_u[k]];
         for (int k = 0; k < 7; ++k) d[9 + k] = cv[u + off_v[k]];
       }

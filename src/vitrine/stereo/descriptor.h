@@ -15,6 +15,12 @@
 namespace vitrine::stereo {
 
 constexpr int kDescriptorBytes = 16;
+// Zero-filled descriptors kept before the first and after the last pixel. Matching
+// kernels load whole vectors of candidates at u +- d (d <= 1023, plus a vector's worth of
+// overshoot) without clamping: out-of-row candidates read adjacent rows or these guards,
+// inside the allocation, and are masked out afterwards. This keeps the inner loops free
+// of bounds branches.
+constexpr int kDescriptorGuard = 1024 + 64;
 
 // SAD of two descriptors inlined for hot loops: SSE2 where the compiler targets it (every x86-64),
 // else scalar. Integer SAD, so every kernel gives the same value.
@@ -30,7 +36,9 @@ inline int DescriptorSadInline(const uint8_t* a, const uint8_t* b) {
 #endif
 }
 
-// Descriptors of a whole image, row-major, 16-byte aligned; width() x height() entries.
+// Descriptors of a whole image, row-major, 64-byte aligned; width() x height() entries,
+// with kDescriptorGuard zero descriptors on both sides (at(u, v) may be formed for any
+// u, v whose linear index lies within the guards).
 class DescriptorImage {
  public:
   DescriptorImage() = default;
@@ -50,7 +58,7 @@ class DescriptorImage {
   void Resize(int width, int height);
 
  private:
-  std::vector<uint8_t> storage_;  // over-allocated for alignment; never zero-filled twice
+  std::vector<uint8_t> storage_;  // over-allocated for alignment and guards; never zero-filled twice
   uint8_t* data_ = nullptr;
   int width_ = 0, height_ = 0;
 };

@@ -29,6 +29,32 @@ TEST(Descriptor, VerticalEdgeGivesHorizontalGradient) {
   EXPECT_GT(d.Texture(10, 10), 0);
 }
 
+// Every byte against a direct evaluation of the definition (replicated borders, Sobel
+// 3x3, the sampling pattern), for widths that exercise the vector blocks and their tails.
+TEST(Descriptor, EveryByteMatchesTheDefinition) {
+  constexpr int kDu[9][2] = {{0, -2}, {-2, 0}, {0, 0}, {2, 0}, {0, 2}, {-1, -1}, {1, -1}, {-1, 1}, {1, 1}};
+  constexpr int kDv[7][2] = {{0, -2}, {-2, 0}, {0, 0}, {2, 0}, {0, 2}, {0, -1}, {0, 1}};
+  for (int width : {16, 37, 53}) {
+    const cv::Mat img = testing::MakeTexture({width, 11}, width, 0.0);
+    const double scale = 0.7;
+    const DescriptorImage d = ComputeDescriptors(img, 2, scale);
+    auto px = [&](int x, int y) {
+      return int(img.at<uint8_t>(std::clamp(y, 0, img.rows - 1), std::clamp(x, 0, img.cols - 1)));
+    };
+    auto sobel = [&](int x, int y, bool horizontal) {
+      x = std::clamp(x, 0, img.cols - 1), y = std::clamp(y, 0, img.rows - 1);
+      const int g = horizontal ? (px(x + 1, y - 1) - px(x - 1, y - 1)) + 2 * (px(x + 1, y) - px(x - 1, y)) + (px(x + 1, y + 1) - px(x - 1, y + 1))
+                               : (px(x - 1, y + 1) + 2 * px(x, y + 1) + px(x + 1, y + 1)) - (px(x - 1, y - 1) + 2 * px(x, y - 1) + px(x + 1, y - 1));
+      return std::clamp(static_cast<int>(std::lrint(128 + scale * g)), 0, 255);
+    };
+    for (int v = 0; v < img.rows; ++v)
+      for (int u = 0; u < img.cols; ++u) {
+        for (int k = 0; k < 9; ++k) ASSERT_EQ(d.at(u, v)[k], sobel(u + kDu[k][0], v + kDu[k][1], true)) << u << "," << v << " " << k;
+        for (int k = 0; k < 7; ++k) ASSERT_EQ(d.at(u, v)[9 + k], sobel(u + kDv[k][0], v + kDv[k][1], false)) << u << "," << v;
+      }
+  }
+}
+
 TEST(Descriptor, ShiftedImageMatchesExactly) {
   const cv::Mat t = testing::MakeTexture({64, 32}, 3);
   cv::Mat shifted(t.size(), t.type());

@@ -29,6 +29,12 @@ cv::Mat1i RasterizeTriangles(const std::vector<SupportPoint>& points, const std:
                              cv::Size size);
 
 PlanePrior BuildPlanePrior(const std::vector<SupportPoint>& points, const std::vector<Triangle>& triangles, cv::Size size);
+// The same into `out`, reusing its raster memory when the size matches.
+void BuildPlanePrior(const std::vector<SupportPoint>& points, const std::vector<Triangle>& triangles, cv::Size size,
+                     PlanePrior& out);
+// Rasterises into `id` (reused when the size matches).
+void RasterizeTriangles(const std::vector<SupportPoint>& points, const std::vector<Triangle>& triangles, cv::Size size,
+                        cv::Mat1i& id);
 
 // Per cell of cell_size^2 pixels: the sorted disparities of supports in the cell and its
 // 8 neighbours, each widened by +-radius.
@@ -58,7 +64,12 @@ struct DenseMatchOptions {
 
 // Dense MAP disparities of the reference view (ref_is_left: other pixel at u - d,
 // else at u + d). +inf where no estimate. Rows in parallel; deterministic.
+// The AVX2 kernel (chosen at run time) evaluates 8 candidates per step and gives the
+// same result as the scalar one.
 cv::Mat1f DenseMatch(const DescriptorImage& ref, const DescriptorImage& other, bool ref_is_left, const PlanePrior& prior,
                      const CandidateGrid& grid, const DenseMatchOptions& options, int threads = 1);
+// The same into `out`, reusing its memory when the size matches.
+void DenseMatch(const DescriptorImage& ref, const DescriptorImage& other, bool ref_is_left, const PlanePrior& prior,
+                const CandidateGrid& grid, const DenseMatchOptions& options, cv::Mat1f& out, int threads = 1);
 
 }  // namespace vitrine::stereo

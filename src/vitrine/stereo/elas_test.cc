@@ -79,6 +79,36 @@ TEST(ElasDense, ThreadCountDoesNotChangeTheResult) {
   EXPECT_EQ(0, std::memcmp(a.data, b.data, a.total() * sizeof(float)));
 }
 
+// The AVX2 kernel (8 pixels per step) must give exactly the scalar kernel's result, for
+// both views, with and without planes, sub-pixel on and off, odd sizes and cell sizes.
+TEST(ElasDense, VectorKernelMatchesScalarKernel) {
+  const cv::Size size(157, 61);
+  const auto pair = testing::MakePair(size, [](int u, int v) { return 6.f + 0.09f * u - 0.04f * v; }, 21);
+  const auto dl = ComputeDescriptors(pair.left), dr = ComputeDescriptors(pair.right);
+  std::vector<SupportPoint> pts;
+  for (int v = 0; v < size.height; v += 9)
+    for (int u = (v / 9) % 2 * 5; u < size.width; u += 13) pts.push_back({u, v, 6.f + 0.09f * u - 0.04f * v + float((u * v) % 5) - 2});
+  std::vector<Triangle> tris;
+  for (size_t i = 0; i + 2 < pts.size(); i += 3) tris.push_back({int(i), int(i + 1), int(i + 2)});  // partial cover
+  const PlanePrior prior = BuildPlanePrior(pts, tris, size);
+  const SimdLevel original = ActiveSimdLevel();
+  for (int cell : {7, 20}) {
+    const CandidateGrid grid = BuildCandidateGrid(pts, size, cell, 2, 0, 33);
+    for (bool subpixel : {true, false})
+      for (bool left : {true, false}) {
+        DenseMatchOptions o;
+        o.disp_max = 33;
+        o.subpixel = subpixel;
+        SetSimdLevel(SimdLevel::kScalar);
+        const cv::Mat1f a = left ? DenseMatch(dl, dr, true, prior, grid, o) : DenseMatch(dr, dl, false, prior, grid, o);
+        SetSimdLevel(original);
+        const cv::Mat1f b = left ? DenseMatch(dl, dr, true, prior, grid, o) : DenseMatch(dr, dl, false, prior, grid, o);
+        ASSERT_EQ(0, std::memcmp(a.data, b.data, a.total() * sizeof(float))) << cell << " " << subpixel << " " << left;
+        EXPECT_GT(testing::Density(a), 50.0);
+      }
+  }
+}
+
 TEST(ElasDense, UntexturedPixelsStayInvalid) {
   cv::Mat flat(40, 60, CV_8UC1, cv::Scalar(9));
   const auto d = ComputeDescriptors(flat);

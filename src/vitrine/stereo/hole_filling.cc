@@ -1,9 +1,11 @@
 #include "vitrine/stereo/hole_filling.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 
 #include "vitrine/core/error.h"
+#include "vitrine/core/parallel.h"
 
 namespace vitrine::stereo {
 namespace {
@@ -49,19 +51,27 @@ void HoleFillOptions::Check() const {
   p.ThrowIfAny();
 }
 
-int FillHolesAlongRows(cv::Mat1f& disparity, const HoleFillOptions& options) {
+int FillHolesAlongRows(cv::Mat1f& disparity, const HoleFillOptions& options, int threads) {
   options.Check();
-  int filled = 0;
-  for (int v = 0; v < disparity.rows; ++v) filled += FillLine(disparity[v], disparity.cols, 1, options);
-  return filled;
+  std::atomic<int> filled{0};
+  ParallelFor(disparity.rows, threads, [&](int begin, int end) {
+    int n = 0;
+    for (int v = begin; v < end; ++v) n += FillLine(disparity[v], disparity.cols, 1, options);
+    filled += n;
+  }, 16);
+  return filled.load();
 }
 
-int FillHolesAlongColumns(cv::Mat1f& disparity, const HoleFillOptions& options) {
+int FillHolesAlongColumns(cv::Mat1f& disparity, const HoleFillOptions& options, int threads) {
   options.Check();
-  int filled = 0;
+  std::atomic<int> filled{0};
   const ptrdiff_t stride = disparity.step1();
-  for (int u = 0; u < disparity.cols; ++u) filled += FillLine(disparity[0] + u, disparity.rows, stride, options);
-  return filled;
+  ParallelFor(disparity.cols, threads, [&](int begin, int end) {
+    int n = 0;
+    for (int u = begin; u < end; ++u) n += FillLine(disparity[0] + u, disparity.rows, stride, options);
+    filled += n;
+  }, 64);
+  return filled.load();
 }
 
 }  // namespace vitrine::stereo

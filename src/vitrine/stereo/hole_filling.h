@@ -16,9 +16,9 @@ struct HoleFillOptions {
   void Check() const;
 };
 
-// Fills along rows. Returns the number of pixels filled.
-int FillHolesAlongRows(cv::Mat1f& disparity, const HoleFillOptions& options);
-// Same along columns.
-int FillHolesAlongColumns(cv::Mat1f& disparity, const HoleFillOptions& options);
+// Fills along rows (rows in parallel). Returns the number of pixels filled.
+int FillHolesAlongRows(cv::Mat1f& disparity, const HoleFillOptions& options, int threads = 1);
+// Same along columns (blocks of columns in parallel, each walked row by row).
+int FillHolesAlongColumns(cv::Mat1f& disparity, const HoleFillOptions& options, int threads = 1);
 
 }  // namespace vitrine::stereo

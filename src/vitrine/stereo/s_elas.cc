@@ -324,7 +324,26 @@ SElasResult ComputeSElas(const cv::Mat& left, const cv::Mat& right, const SElasO
   return SElasMatcher(options).Compute(left, right);
 }
 
-SElasMatcher::SElasMatcher(const SElasOptions& options) : options_(options) { options_.Check(); }
+// Large per-frame buffers kept between calls (fresh multi-MB allocations cost page faults
+// every frame).
+struct SElasMatcher::Buffers {
+  cv::Mat gray_l, gray_r;
+  DescriptorImage desc_l, desc_r;
+  PlanePrior prior_l, prior_r;
+  cv::Mat1f disp_l, disp_r;
+};
+
+SElasMatcher::SElasMatcher(const SElasOptions& options) : options_(options), buffers_(std::make_unique<Buffers>()) {
+  options_.Check();
+}
+SElasMatcher::SElasMatcher(const SElasMatcher& other) : options_(other.options_), buffers_(std::make_unique<Buffers>()) {}
+SElasMatcher& SElasMatcher::operator=(const SElasMatcher& other) {
+  if (this != &other) options_ = other.options_, buffers_ = std::make_unique<Buffers>();
+  return *this;
+}
+SElasMatcher::SElasMatcher(SElasMatcher&&) noexcept = default;
+SElasMatcher& SElasMatcher::operator=(SElasMatcher&&) noexcept = default;
+SElasMatcher::~SElasMatcher() = default;
 
 SElasResult SElasMatcher::Compute(const cv::Mat& left_in, const cv::Mat& right_in) {
   const SElasOptions& options = options_;
@@ -347,7 +366,15 @@ SElasResult SElasMatcher::Compute(const cv::Mat& left_in, const cv::Mat& right_i
     right = Msrcr(r3, options.msrcr_options);
     timer.Lap("msrcr");
   }
-  const cv::Mat gl = ToGray8(left), gr = ToGray8(right);
+  if (!buffers_) buffers_ = std::make_unique<Buffers>();  // (moved-from object reused)
+  Buffers& buf = *buffers_;
+  auto to_gray = [](const cv::Mat& image, cv::Mat& out) -> cv::Mat {
+    if (image.channels() == 3) cv::cvtColor(image, out, cv::COLOR_BGR2GRAY);
+    else if (image.channels() == 4) cv::cvtColor(image, out, cv::COLOR_BGRA2GRAY);
+    else return image;
+    return out;
+  };
+  const cv::Mat gl = to_gray(left, buf.gray_l), gr = to_gray(right, buf.gray_r);
   if (options.check_rectification) {
     result.rectification = CheckRectification(gl, gr, options.rectification_tolerance_px);
     if (!result.rectification.rectified) {
@@ -357,10 +384,10 @@ SElasResult SElasMatcher::Compute(const cv::Mat& left_in, const cv::Mat& right_i
     timer.Lap("rectification check");
   }
 
-  ComputeDescriptors(gl, desc_l_, threads, options.descriptor_scale);
-  ComputeDescriptors(gr, desc_r_, threads, options.descriptor_scale);
-  const DescriptorImage& desc_l = desc_l_;
-  const DescriptorImage& desc_r = desc_r_;
+  ComputeDescriptors(gl, buf.desc_l, threads, options.descriptor_scale);
+  ComputeDescriptors(gr, buf.desc_r, threads, options.descriptor_scale);
+  const DescriptorImage& desc_l = buf.desc_l;
+  const DescriptorImage& desc_r = buf.desc_r;
   timer.Lap("descriptors");
 
   SupportOptions so = options.support;
@@ -376,6 +403,7 @@ SElasResult SElasMatcher::Compute(const cv::Mat& left_in, const cv::Mat& right_i
   const cv::Size size(w, h);
   const bool need_right = options.compute_right || options.lr_threshold >= 0;
   ViewPrior view_l, view_r;
+  view_l.prior = std::move(buf.prior_l), view_r.prior = std::move(buf.prior_r);  // reuse their raster memory
   const int n_support = static_cast<int>(result.supports.size());
   if (n_support < 3) {
     // Fallback prior: a fronto-parallel plane at the supports' mean (if any) and the
@@ -389,9 +417,12 @@ SElasResult SElasMatcher::Compute(const cv::Mat& left_in, const cv::Mat& right_i
         float mean = 0;
         for (const auto& p : result.supports) mean += p.d;
         vp->prior.planes = {cv::Vec3f(0, 0, mean / n_support)};
-        vp->prior.triangle = cv::Mat1i(size, 0);
+        vp->prior.triangle.create(size);
+        vp->prior.triangle.setTo(0);
       } else {
-        vp->prior.triangle = cv::Mat1i(size, -1);
+        vp->prior.planes.clear();
+        vp->prior.triangle.create(size);
+        vp->prior.triangle.setTo(-1);
       }
       vp->grid = FullRangeCandidateGrid(size, options.grid_size, dmin, dmax);
     }
@@ -418,25 +449,30 @@ SElasResult SElasMatcher::Compute(const cv::Mat& left_in, const cv::Mat& right_i
       }
     });
     timer.Lap("delaunay");
-    view_l.prior = BuildPlanePrior(pts_l, result.triangles, size);
-    view_l.grid = BuildCandidateGrid(pts_l, size, options.grid_size, options.candidate_radius, dmin, dmax);
-    if (need_right) {
-      view_r.prior = BuildPlanePrior(pts_r, tri_r, size);
-      view_r.grid = BuildCandidateGrid(pts_r, size, options.grid_size, options.candidate_radius, dmin, dmax);
-    }
+    // The views are independent: build them concurrently.
+    ParallelFor(need_right ? 2 : 1, threads, [&](int begin, int end) {
+      for (int i = begin; i < end; ++i) {
+        ViewPrior& vp = i == 0 ? view_l : view_r;
+        const std::vector<SupportPoint>& pts = i == 0 ? pts_l : pts_r;
+        BuildPlanePrior(pts, i == 0 ? result.triangles : tri_r, size, vp.prior);
+        vp.grid = BuildCandidateGrid(pts, size, options.grid_size, options.candidate_radius, dmin, dmax);
+      }
+    });
     result.triangulated_points = std::move(pts_l);
     timer.Lap("prior");
   }
 
   DenseMatchOptions dm = options.dense;
   dm.disp_min = dmin, dm.disp_max = dmax;
-  cv::Mat1f disp_l = DenseMatch(desc_l, desc_r, true, view_l.prior, view_l.grid, dm, threads);
-  cv::Mat1f disp_r;
-  if (need_right) disp_r = DenseMatch(desc_r, desc_l, false, view_r.prior, view_r.grid, dm, threads);
+  cv::Mat1f& disp_l = buf.disp_l;
+  cv::Mat1f& disp_r = buf.disp_r;
+  DenseMatch(desc_l, desc_r, true, view_l.prior, view_l.grid, dm, disp_l, threads);
+  if (need_right) DenseMatch(desc_r, desc_l, false, view_r.prior, view_r.grid, dm, disp_r, threads);
+  buf.prior_l = std::move(view_l.prior), buf.prior_r = std::move(view_r.prior);
   timer.Lap("dense matching");
 
   if (options.lr_threshold >= 0) {
-    LeftRightCheck(disp_l, disp_r, options.lr_threshold);
+    LeftRightCheck(disp_l, disp_r, options.lr_threshold, threads);
     timer.Lap("left/right check");
   }
   std::vector<cv::Mat1f*> maps{&disp_l};
@@ -444,7 +480,7 @@ SElasResult SElasMatcher::Compute(const cv::Mat& left_in, const cv::Mat& right_i
   if (options.compute_right) maps.push_back(&disp_r), guides.push_back(&gr);
 
   if (options.speckle_size > 0) {
-    for (auto* m : maps) RemoveSmallSegments(*m, options.speckle_size, options.speckle_similarity);
+    for (auto* m : maps) RemoveSmallSegments(*m, options.speckle_size, options.speckle_similarity, threads);
     timer.Lap("small segments");
   }
   if (options.ipol_gap_width > 0) {
@@ -452,15 +488,15 @@ SElasResult SElasMatcher::Compute(const cv::Mat& left_in, const cv::Mat& right_i
     gap.discontinuity_threshold = options.ipol_discontinuity;
     gap.max_run = options.ipol_gap_width;
     for (auto* m : maps) {
-      FillHolesAlongRows(*m, gap);
-      FillHolesAlongColumns(*m, gap);
+      FillHolesAlongRows(*m, gap, threads);
+      FillHolesAlongColumns(*m, gap, threads);
     }
     timer.Lap("gap interpolation");
   }
   if (options.hole_fill) {
     for (auto* m : maps) {
-      FillHolesAlongRows(*m, options.hole);
-      if (options.hole.max_run == 0) FillHolesAlongColumns(*m, options.hole);  // rows with no estimate at all
+      FillHolesAlongRows(*m, options.hole, threads);
+      if (options.hole.max_run == 0) FillHolesAlongColumns(*m, options.hole, threads);  // rows with no estimate at all
     }
     timer.Lap("hole filling");
   }
@@ -495,8 +531,13 @@ SElasResult SElasMatcher::Compute(const cv::Mat& left_in, const cv::Mat& right_i
       result.warnings.push_back(msg);
     }
   }
+  // The maps go to the caller; the next call allocates new ones.
   result.left = disp_l;
-  if (options.compute_right) result.right = disp_r;
+  disp_l = cv::Mat1f();
+  if (options.compute_right) {
+    result.right = disp_r;
+    disp_r = cv::Mat1f();
+  }
   return result;
 }
 

@@ -6,6 +6,7 @@
 //
 // Output: CV_32F disparity of the left image (and of the right one when asked),
 // +inf = no estimate. Deterministic: bit-identical for any thread count.
+#include <memory>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -113,15 +114,23 @@ SElasResult ComputeSElas(const cv::Mat& left, const cv::Mat& right, const SElasO
 
 // The same as an object that keeps its large buffers between calls (video streams):
 // results are identical to ComputeSElas.
+// Copies share only the options (each copy has its own buffers); one object must not run
+// Compute from two threads at once.
 class SElasMatcher {
  public:
   explicit SElasMatcher(const SElasOptions& options);
+  SElasMatcher(const SElasMatcher& other);
+  SElasMatcher& operator=(const SElasMatcher& other);
+  SElasMatcher(SElasMatcher&&) noexcept;
+  SElasMatcher& operator=(SElasMatcher&&) noexcept;
+  ~SElasMatcher();
   SElasResult Compute(const cv::Mat& left, const cv::Mat& right);
   const SElasOptions& options() const { return options_; }
 
  private:
+  struct Buffers;
   SElasOptions options_;
-  DescriptorImage desc_l_, desc_r_;
+  std::unique_ptr<Buffers> buffers_;
 };
 
 }  // namespace vitrine::stereo

@@ -2,10 +2,15 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include "vitrine/core/error.h"
 #include "vitrine/core/parallel.h"
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 namespace vitrine::stereo {
 namespace {
@@ -13,32 +18,130 @@ namespace {
 constexpr int kWindow[5][2] = {{0, 0}, {-2, -2}, {2, -2}, {-2, 2}, {2, 2}};
 constexpr int kMargin = 2;  // window reach beyond the centre
 
+// Full-range costs cost[i] (d = d_min + i, i < n): the SAD of the 5 window descriptors of
+// `ref` at (u, v) against `other` at u + direction * d. Scalar reference.
+void WindowCostsScalar(const DescriptorImage& ref, const DescriptorImage& other, int u, int v, int direction, int d_min,
+                       int n, int32_t* cost) {
+  for (int i = 0; i < n; ++i) cost[i] = 0;
+  for (const auto& off : kWindow) {
+    const int uu = u + off[0], vv = v + off[1];
+    const uint8_t* a = ref.at(uu, vv);
+    for (int i = 0; i < n; ++i) {
+      const uint8_t* b = other.at(uu + direction * (d_min + i), vv);
+      int sum = 0;
+      for (int k = 0; k < kDescriptorBytes; ++k) sum += a[k] > b[k] ? a[k] - b[k] : b[k] - a[k];
+      cost[i] += sum;
+    }
+  }
+}
+
+#if defined(__x86_64__)
+#pragma GCC diagnostic ignored "-Wpsabi"  // internal functions only
+// 8 disparities per step, the 5 windows summed in registers: each window's 8 candidate
+// descriptors are 128 contiguous bytes of the other row (ascending or descending d).
+// Writes cost[0 .. round_up(n, 8)); reads up to 7 descriptors beyond the range, which
+// the descriptor guards / adjacent rows keep inside the allocation.
+__attribute__((target("avx2"))) void WindowCostsAvx2(const DescriptorImage& ref, const DescriptorImage& other, int u, int v,
+                                                     int direction, int d_min, int n, int32_t* cost) {
+  __m256i r[5];
+  const uint8_t* base[5];
+  for (int k = 0; k < 5; ++k) {
+    const int uu = u + kWindow[k][0], vv = v + kWindow[k][1];
+    r[k] = _mm256_broadcastsi128_si256(_mm_load_si128(reinterpret_cast<const __m128i*>(ref.at(uu, vv))));
+    // Lowest address of the first chunk's 8 descriptors.
+    base[k] = direction < 0 ? other.at(uu - d_min - 7, vv) : other.at(uu + d_min, vv);
+  }
+  const ptrdiff_t step = direction < 0 ? -8 * kDescriptorBytes : 8 * kDescriptorBytes;
+  // Packed lanes hold descriptors [0 2 4 6 1 3 5 7] of the block; reorder to ascending d.
+  const __m256i order = direction < 0 ? _mm256_setr_epi32(7, 3, 6, 2, 5, 1, 4, 0) : _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
+  for (int i0 = 0; i0 < n; i0 += 8) {
+    const ptrdiff_t off = (i0 / 8) * step;
+    __m256i acc0 = _mm256_setzero_si256(), acc1 = acc0, acc2 = acc0, acc3 = acc0;
+    for (int k = 0; k < 5; ++k) {
+      const __m256i* p = reinterpret_cast<const __m256i*>(base[k] + off);
+      acc0 = _mm256_add_epi32(acc0, _mm256_sad_epu8(r[k], _mm256_loadu_si256(p + 0)));
+      acc1 = _mm256_add_epi32(acc1, _mm256_sad_epu8(r[k], _mm256_loadu_si256(p + 1)));
+      acc2 = _mm256_add_epi32(acc2, _mm256_sad_epu8(r[k], _mm256_loadu_si256(p + 2)));
+      acc3 = _mm256_add_epi32(acc3, _mm256_sad_epu8(r[k], _mm256_loadu_si256(p + 3)));
+    }
+    // Half-sums are < 5 * 2040 < 2^15: pack to 16 bits twice and add the halves.
+    const __m256i q = _mm256_packs_epi32(_mm256_packs_epi32(acc0, acc1), _mm256_packs_epi32(acc2, acc3));
+    const __m256i c = _mm256_permutevar8x32_epi32(_mm256_madd_epi16(q, _mm256_set1_epi16(1)), order);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(cost + i0), c);
+  }
+}
+
+__attribute__((target("avx2"))) inline int32_t MinAvx2(const int32_t* c, int n) {
+  __m256i m = _mm256_set1_epi32(std::numeric_limits<int32_t>::max());
+  for (int i = 0; i < n; i += 8) m = _mm256_min_epi32(m, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(c + i)));
+  __m128i h = _mm_min_epi32(_mm256_castsi256_si128(m), _mm256_extracti128_si256(m, 1));
+  h = _mm_min_epi32(h, _mm_shuffle_epi32(h, _MM_SHUFFLE(1, 0, 3, 2)));
+  h = _mm_min_epi32(h, _mm_shuffle_epi32(h, _MM_SHUFFLE(2, 3, 0, 1)));
+  return _mm_cvtsi128_si32(h);
+}
+
+// best = first index of the minimum of c[0, n); second = minimum over |i - best| > 1.
+// c must have room for round_up(n, 8) entries; the tail is overwritten with INT_MAX.
+__attribute__((target("avx2"))) void BestAndSecondAvx2(int32_t* c, int n, int& best, int32_t& second) {
+  const int padded = (n + 7) / 8 * 8;
+  for (int i = n; i < padded; ++i) c[i] = std::numeric_limits<int32_t>::max();
+  const int32_t m = MinAvx2(c, padded);
+  const __m256i mv = _mm256_set1_epi32(m);
+  best = 0;
+  for (int i = 0; i < padded; i += 8) {
+    const int mask = _mm256_movemask_ps(
+        _mm256_castsi256_ps(_mm256_cmpeq_epi32(mv, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(c + i)))));
+    if (mask) {
+      best = i + __builtin_ctz(mask);
+      break;
+    }
+  }
+  int32_t saved[3];
+  for (int k = 0; k < 3; ++k) {
+    const int i = best - 1 + k;
+    if (i >= 0 && i < n) saved[k] = c[i], c[i] = std::numeric_limits<int32_t>::max();
+  }
+  second = MinAvx2(c, padded);
+  for (int k = 0; k < 3; ++k) {
+    const int i = best - 1 + k;
+    if (i >= 0 && i < n) c[i] = saved[k];
+  }
+}
+#endif
+
 // Cost of `ref` (u, v) against `other` for disparities d_min..d_max (direction -1: other
 // at u - d, i.e. ref is the left image; +1: other at u + d). Returns the best disparity
 // or -1 when unique/valid matching is impossible.
 int BestMatch(const DescriptorImage& ref, const DescriptorImage& other, int u, int v, int direction,
-              const SupportOptions& o, std::vector<int32_t>& cost, std::vector<int32_t>& tmp) {
+              const SupportOptions& o, std::vector<int32_t>& cost) {
   const int w = ref.width();
   int dmax = o.disp_max;
   if (direction < 0) dmax = std::min(dmax, u - kMargin);
   else dmax = std::min(dmax, w - 1 - kMargin - u);
   const int n = dmax - o.disp_min + 1;
   if (n < 3) return -1;
-  cost.assign(n, 0);
-  tmp.resize(n);
-  for (const auto& off : kWindow) {
-    const int uu = u + off[0], vv = v + off[1];
-    DescriptorSadRun(ref.at(uu, vv), other.at(uu + direction * o.disp_min, vv), direction, n, tmp.data());
-    for (int i = 0; i < n; ++i) cost[i] += tmp[i];
-  }
+  cost.resize(static_cast<size_t>(n + 8));
+#if defined(__x86_64__)
+  if (ActiveSimdLevel() == SimdLevel::kAvx2) WindowCostsAvx2(ref, other, u, v, direction, o.disp_min, n, cost.data());
+  else
+#endif
+    WindowCostsScalar(ref, other, u, v, direction, o.disp_min, n, cost.data());
+  int32_t* c = cost.data();
   int best = 0;
-  for (int i = 1; i < n; ++i)
-    if (cost[i] < cost[best]) best = i;
   int32_t second = std::numeric_limits<int32_t>::max();
-  for (int i = 0; i < n; ++i)
-    if (std::abs(i - best) > 1) second = std::min(second, cost[i]);
+#if defined(__x86_64__)
+  if (ActiveSimdLevel() == SimdLevel::kAvx2) {
+    BestAndSecondAvx2(c, n, best, second);
+  } else
+#endif
+  {
+    for (int i = 1; i < n; ++i)
+      if (c[i] < c[best]) best = i;
+    for (int i = 0; i < best - 1; ++i) second = std::min(second, c[i]);
+    for (int i = best + 2; i < n; ++i) second = std::min(second, c[i]);
+  }
   if (second == std::numeric_limits<int32_t>::max()) return -1;
-  if (!(cost[best] < o.uniqueness * second)) return -1;
+  if (!(c[best] < o.uniqueness * second)) return -1;
   // A minimum at a range end truncated by the image border may be a cut-off slope.
   if (best == n - 1 && dmax < o.disp_max) return -1;
   return best + o.disp_min;
@@ -89,17 +192,17 @@ SupportGrid MatchSupportGrid(const DescriptorImage& left, const DescriptorImage&
   grid.disp = cv::Mat1f(std::max(rows, 0), std::max(cols, 0), -1.f);
   if (rows <= 0 || cols <= 0) return grid;
   ParallelFor(rows, threads, [&](int begin, int end) {
-    std::vector<int32_t> cost, tmp;
+    std::vector<int32_t> cost;
     for (int i = begin; i < end; ++i) {
       const int v = kMargin + i * o.step;
       for (int j = 0; j < cols; ++j) {
         const int u = kMargin + j * o.step;
         if (left.Texture(u, v) < o.texture) continue;
-        const int d = BestMatch(left, right, u, v, -1, o, cost, tmp);
+        const int d = BestMatch(left, right, u, v, -1, o, cost);
         if (d < 0) continue;
         const int ur = u - d;
         if (right.Texture(ur, v) < o.texture) continue;
-        const int d2 = BestMatch(right, left, ur, v, +1, o, cost, tmp);
+        const int d2 = BestMatch(right, left, ur, v, +1, o, cost);
         if (d2 < 0 || std::abs(d2 - d) > o.lr_threshold) continue;
         grid.disp(i, j) = static_cast<float>(d);
       }
@@ -109,19 +212,24 @@ SupportGrid MatchSupportGrid(const DescriptorImage& left, const DescriptorImage&
 }
 
 int RemoveInconsistentSupports(SupportGrid& grid, const SupportOptions& o) {
-  const cv::Mat1f src = grid.disp.clone();
-  int removed = 0;
+  // On a copy padded by the window radius with "no support" (-1), so the window needs no
+  // bounds checks and the row loops vectorise.
   const int r = o.incon_window;
-  for (int i = 0; i < src.rows; ++i) {
-    for (int j = 0; j < src.cols; ++j) {
-      const float d = src(i, j);
+  const int rows = grid.disp.rows, cols = grid.disp.cols;
+  const int pc = cols + 2 * r;
+  std::vector<float> src(static_cast<size_t>(rows + 2 * r) * pc, -1.f);
+  for (int i = 0; i < rows; ++i) std::memcpy(&src[static_cast<size_t>(i + r) * pc + r], grid.disp[i], sizeof(float) * cols);
+  const float thr = static_cast<float>(o.incon_threshold);
+  int removed = 0;
+  for (int i = 0; i < rows; ++i) {
+    for (int j = 0; j < cols; ++j) {
+      const float d = src[static_cast<size_t>(i + r) * pc + j + r];
       if (d < 0) continue;
-      int support = 0;
-      for (int ii = std::max(0, i - r); ii <= std::min(src.rows - 1, i + r); ++ii)
-        for (int jj = std::max(0, j - r); jj <= std::min(src.cols - 1, j + r); ++jj) {
-          const float e = src(ii, jj);
-          if ((ii != i || jj != j) && e >= 0 && std::abs(e - d) <= o.incon_threshold) ++support;
-        }
+      int support = -1;  // the centre itself always matches
+      for (int ii = 0; ii <= 2 * r; ++ii) {
+        const float* row = &src[static_cast<size_t>(i + ii) * pc + j];
+        for (int jj = 0; jj <= 2 * r; ++jj) support += (row[jj] >= 0.f) & (std::abs(row[jj] - d) <= thr);
+      }
       if (support < o.incon_min_support) {
         grid.disp(i, j) = -1;
         ++removed;

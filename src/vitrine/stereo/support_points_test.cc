@@ -20,8 +20,9 @@ TEST(SupportPoints, FrontoParallelPlaneGivesExactDisparities) {
   const SupportGrid grid = MatchSupportGrid(dl, dr, Opts(20));
   const auto points = grid.ToPoints();
   ASSERT_GT(points.size(), 100u);
-  for (const auto& p : points)
+  for (const auto& p : points) {
     if (p.u >= 7 + 4) EXPECT_EQ(p.d, 7.f) << p.u << "," << p.v;  // left of that the synthetic left image is reflected
+  }
 }
 
 TEST(SupportPoints, SameResultForAnyThreadCount) {
