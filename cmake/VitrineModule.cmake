@@ -29,7 +29,8 @@ function(vitrine_add_module name)
     target_link_libraries(${target}_test PRIVATE ${target} vitrine_testing ${ARG_TEST_DEPS} GTest::gtest GTest::gtest_main)
     gtest_discover_tests(${target}_test
       DISCOVERY_MODE PRE_TEST
-      PROPERTIES ENVIRONMENT "VITRINE_SHARED_DATA=${VITRINE_SHARED_DATA_DIR}"
+      # Open3D's OpenMP threads spin while waiting; on 2 shared cores that starves the test itself.
+      PROPERTIES ENVIRONMENT "VITRINE_SHARED_DATA=${VITRINE_SHARED_DATA_DIR};OMP_WAIT_POLICY=passive"
       TEST_PREFIX "${name}.")
   endif()
 endfunction()

@@ -1,9 +1,8 @@
-// `vitrine reconstruct`, `vitrine filter`, `vitrine measure`: dense point clouds and meshes.
+// `vitrine reconstruct`, `vitrine filter`, `vitrine mesh`, `vitrine measure`: dense point clouds and meshes.
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <memory>
-#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
@@ -12,12 +11,12 @@
 #include "commands.h"
 #include "vitrine/calib/chessboard.h"
 #include "vitrine/cloud/backproject.h"
+#include "vitrine/cloud/cloud_io.h"
 #include "vitrine/cloud/filters.h"
-#include "vitrine/cloud/gltf_io.h"
 #include "vitrine/cloud/measure.h"
-#include "vitrine/cloud/tsdf.h"
-#include "vitrine/cloud/ply_io.h"
+#include "vitrine/cloud/poisson.h"
 #include "vitrine/cloud/rgbd_frames.h"
+#include "vitrine/cloud/tsdf.h"
 #include "vitrine/core/error.h"
 #include "vitrine/core/image_io.h"
 #include "vitrine/core/progress.h"
@@ -48,17 +47,49 @@ PinholeCamera ParseIntrinsics(const std::string& text, cv::Size size) {
   return cam;
 }
 
-void WriteMesh(const std::string& path, cloud::TriangleMesh mesh, bool ascii) {
-  std::string ext = fs::path(path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-  if (ext == ".glb") {
-    cloud::WriteGlb(path, mesh);
-  } else if (ext == ".ply") {
-    cloud::WritePly(path, mesh, !ascii);
-  } else {
-    throw OptionsError(fmt::format("--mesh {}: use a .glb or .ply file name", path));
+void WriteMesh(const std::string& path, const cloud::TriangleMesh& mesh, bool ascii, bool draco) {
+  cloud::MeshFileOptions o;
+  o.ascii = ascii;
+  o.glb.draco = draco;
+  cloud::WriteMeshFile(path, mesh, o);
+  spdlog::info("wrote {} ({} vertices, {} triangles{})", path, mesh.vertices.size(), mesh.triangles.size(),
+               draco ? ", Draco" : "");
+}
+
+Eigen::Vector3f ParseVector3(const std::string& text, const std::string& option) {
+  std::vector<float> v;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    try {
+      v.push_back(std::stof(item));
+    } catch (...) {
+      throw OptionsError(fmt::format("{}: '{}' is not a number", option, item));
+    }
   }
-  spdlog::info("wrote {} ({} vertices, {} triangles)", path, mesh.vertices.size(), mesh.triangles.size());
+  if (v.size() != 3) throw OptionsError(fmt::format("{} needs x,y,z", option));
+  return {v[0], v[1], v[2]};
+}
+
+// The Poisson options shared by `reconstruct --mesh-method poisson` and `mesh`.
+void AddPoissonOptions(CLI::App* cmd, cloud::PoissonOptions& o, const std::string& prefix) {
+  cmd->add_option("--" + prefix + "depth", o.depth, "Poisson octree depth (grid of at most 2^depth cells per side)")
+      ->capture_default_str();
+  cmd->add_option("--" + prefix + "trim", o.density_quantile,
+                  "Remove the Poisson vertices whose density is below this quantile (0 = keep all)")
+      ->capture_default_str();
+}
+
+cloud::TriangleMesh RunPoisson(const cloud::PointCloud& c, const cloud::PoissonOptions& o) {
+  cloud::PoissonStats st;
+  cloud::TriangleMesh mesh = cloud::PoissonReconstruct(c, o, &st);
+  if (st.estimated_normals) {
+    spdlog::info("normals estimated (radius {:.4g}) and oriented {}", st.normal_radius,
+                 o.sensor_position ? "towards the sensor" : "by consistent tangent planes");
+  }
+  spdlog::info("Poisson depth {}: {} vertices, {} removed below density quantile {} ({:.3g})", o.depth,
+               st.poisson_vertices, st.removed_vertices, o.density_quantile, st.density_threshold);
+  return mesh;
 }
 
 cv::Mat AsBgr(const cv::Mat& image) {
@@ -70,8 +101,12 @@ cv::Mat AsBgr(const cv::Mat& image) {
   return out;
 }
 
-void WriteCloud(const std::string& path, const cloud::PointCloud& cloud, bool ascii) {
-  cloud::WritePly(path, cloud, !ascii);
+void WriteCloud(const std::string& path, const cloud::PointCloud& cloud, bool ascii,
+                const Eigen::Vector3d& viewpoint = Eigen::Vector3d::Zero()) {
+  cloud::CloudFileOptions o;
+  o.ascii = ascii;
+  o.viewpoint = viewpoint;
+  cloud::WriteCloudFile(path, cloud, o);
   spdlog::info("wrote {} ({} points{}{})", path, cloud.size(), cloud.HasColors() ? ", colours" : "",
                cloud.HasNormals() ? ", normals" : "");
 }
@@ -83,14 +118,16 @@ void RegisterCloudCommands(CLI::App& app) {
   {
     struct Args {
       std::string depth_dir, rgb_dir, disparity, left, calib, intrinsics, poses, mask, output = "cloud.ply", mesh;
+      std::string mesh_method = "tsdf";
       double depth_scale = 5000.0, voxel = 0, normals_radius = 0;
-      bool ascii = false;
+      bool ascii = false, draco = false;
       cloud::BackprojectOptions backproject;
       cloud::RgbdFrameOptions frames;
       cloud::TsdfOptions tsdf;
+      cloud::PoissonOptions poisson;
     };
     auto args = std::make_shared<Args>();
-    CLI::App* cmd = app.add_subcommand("reconstruct", "Depth frames or a disparity map (+ calibration, poses) -> coloured point cloud (PLY)");
+    CLI::App* cmd = app.add_subcommand("reconstruct", "Depth frames or a disparity map (+ calibration, poses) -> coloured point cloud (PLY/PCD) and mesh");
     cmd->add_option("--depth", args->depth_dir, "Folder of depth frames (TUM 16-bit PNG = m * --depth-scale, or PFM metres)");
     cmd->add_option("--rgb", args->rgb_dir, "Folder of colour frames for --depth (matched by timestamp file names, else by order)");
     cmd->add_option("--disparity", args->disparity, "Disparity map of a rectified pair (PFM, or KITTI 16-bit PNG)");
@@ -105,16 +142,31 @@ void RegisterCloudCommands(CLI::App& app) {
     cmd->add_option("--stride", args->backproject.stride, "Use every n-th pixel")->capture_default_str();
     cmd->add_option("--voxel", args->voxel, "Voxel-grid downsampling of the result (m; 0 = off)");
     cmd->add_option("--normals", args->normals_radius, "Estimate normals within this radius (m; 0 = off), oriented to the cameras");
-    cmd->add_option("-o,--output", args->output, "Output cloud (.ply)")->capture_default_str();
-    cmd->add_option("--mesh", args->mesh, "Also fuse the depth into a TSDF and write its marching-cubes mesh (.glb or .ply)");
+    cmd->add_option("-o,--output", args->output, "Output cloud (.ply, .pcd, or .glb points)")->capture_default_str();
+    cmd->add_option("--mesh", args->mesh, "Also write a mesh (.glb or .ply), made by --mesh-method");
+    cmd->add_option("--mesh-method", args->mesh_method,
+                    "tsdf: fuse the depth into a TSDF, marching cubes; poisson: Poisson surface of the final cloud "
+                    "(normals from --normals, else estimated and oriented towards the cameras)")
+        ->check(CLI::IsMember({"tsdf", "poisson"}))
+        ->capture_default_str();
     cmd->add_option("--tsdf-voxel", args->tsdf.voxel_size, "TSDF voxel size (m)")->capture_default_str();
     cmd->add_option("--tsdf-trunc", args->tsdf.truncation, "TSDF truncation distance (m)")->capture_default_str();
-    cmd->add_flag("--ascii", args->ascii, "Write ASCII PLY instead of binary");
+    AddPoissonOptions(cmd, args->poisson, "poisson-");
+    cmd->add_flag("--draco", args->draco, "Compress the .glb mesh with Draco (KHR_draco_mesh_compression)");
+    cmd->add_flag("--ascii", args->ascii, "Write ASCII PLY / PCD instead of binary");
     cmd->callback([args] {
       const Args& a = *args;
       cloud::PointCloud result;
       std::unique_ptr<cloud::TsdfVolume> volume;
+      if (a.draco && a.mesh.empty()) throw OptionsError("--draco compresses the --mesh .glb: give --mesh");
+      // Check the file names before the (long) reconstruction.
       if (!a.mesh.empty()) {
+        const auto format = cloud::FormatFromExtension(a.mesh, {cloud::FileFormat::kGlb, cloud::FileFormat::kPly});
+        if (a.draco && format != cloud::FileFormat::kGlb) throw OptionsError("--draco needs a .glb --mesh");
+      }
+      cloud::FormatFromExtension(a.output, {cloud::FileFormat::kPly, cloud::FileFormat::kPcd, cloud::FileFormat::kGlb});
+      if (!a.mesh.empty() && a.mesh_method == "poisson") a.poisson.Check();
+      if (!a.mesh.empty() && a.mesh_method == "tsdf") {
         cloud::TsdfOptions to = a.tsdf;
         to.min_depth = a.backproject.min_depth;
         to.max_depth = a.backproject.max_depth;
@@ -178,8 +230,13 @@ void RegisterCloudCommands(CLI::App& app) {
         no.orient_towards = viewpoint;
         result.normals = cloud::EstimateNormals(result, no);
       }
-      WriteCloud(a.output, result, a.ascii);
-      if (volume) WriteMesh(a.mesh, volume->ExtractMesh(), a.ascii);
+      WriteCloud(a.output, result, a.ascii, viewpoint.cast<double>());
+      if (volume) WriteMesh(a.mesh, volume->ExtractMesh(), a.ascii, a.draco);
+      if (!a.mesh.empty() && a.mesh_method == "poisson") {
+        cloud::PoissonOptions po = a.poisson;
+        po.sensor_position = viewpoint;  // the (mean) camera centre orients estimated normals
+        WriteMesh(a.mesh, RunPoisson(result, po), a.ascii, a.draco);
+      }
     });
   }
   // filter
@@ -191,18 +248,19 @@ void RegisterCloudCommands(CLI::App& app) {
       bool ascii = false;
     };
     auto args = std::make_shared<Args>();
-    CLI::App* cmd = app.add_subcommand("filter", "Voxel-grid downsampling, radius outlier removal and normals for a PLY cloud");
-    cmd->add_option("input", args->input, "Input cloud (.ply)")->required();
-    cmd->add_option("-o,--output", args->output, "Output cloud (.ply)")->required();
+    CLI::App* cmd = app.add_subcommand("filter", "Voxel-grid downsampling, radius outlier removal and normals for a PLY/PCD cloud");
+    cmd->add_option("input", args->input, "Input cloud (.ply or .pcd)")->required();
+    cmd->add_option("-o,--output", args->output, "Output cloud (.ply, .pcd, or .glb points)")->required();
     cmd->add_option("--voxel", args->voxel, "Voxel size (cloud units; 0 = off); applied first");
     cmd->add_option("--radius", args->radius, "Radius outlier removal: search radius (0 = off)");
     cmd->add_option("--min-neighbours", args->min_neighbours, "Radius outlier removal: keep points with more than N points (themselves included) within --radius")->capture_default_str();
     cmd->add_option("--normals", args->normals_radius, "Estimate normals within this radius (0 = off); applied last");
     cmd->add_option("--max-nn", args->max_nn, "Normals: at most this many nearest neighbours")->capture_default_str();
-    cmd->add_flag("--ascii", args->ascii, "Write ASCII PLY instead of binary");
+    cmd->add_flag("--ascii", args->ascii, "Write ASCII PLY / PCD instead of binary");
     cmd->callback([args] {
       const Args& a = *args;
-      cloud::PointCloud c = cloud::ReadPly(a.input);
+      cloud::FormatFromExtension(a.output, {cloud::FileFormat::kPly, cloud::FileFormat::kPcd, cloud::FileFormat::kGlb});
+      cloud::PointCloud c = cloud::ReadCloudFile(a.input);
       spdlog::info("read {} ({} points)", a.input, c.size());
       if (a.voxel > 0) {
         c = cloud::VoxelDownsample(c, {a.voxel});
@@ -221,6 +279,44 @@ void RegisterCloudCommands(CLI::App& app) {
       WriteCloud(a.output, c, a.ascii);
     });
   }
+  // mesh
+  {
+    struct Args {
+      std::string input, output, method = "poisson", sensor;
+      bool ascii = false, draco = false;
+      cloud::PoissonOptions poisson;
+    };
+    auto args = std::make_shared<Args>();
+    CLI::App* cmd = app.add_subcommand("mesh", "Surface mesh of a point cloud (Poisson) -> .ply or .glb");
+    cmd->add_option("input", args->input, "Input cloud (.ply or .pcd); its normals are used when it has them")->required();
+    cmd->add_option("-o,--output", args->output, "Output mesh (.ply or .glb)")->required();
+    cmd->add_option("--method", args->method, "Surface reconstruction method")
+        ->check(CLI::IsMember({"poisson"}))
+        ->capture_default_str();
+    AddPoissonOptions(cmd, args->poisson, "");
+    cmd->add_flag("--estimate-normals", args->poisson.estimate_normals,
+                  "Re-estimate the normals even when the cloud has some (e.g. unoriented ones)");
+    cmd->add_option("--normals-radius", args->poisson.normal_radius,
+                    "Radius of the normal estimation (0 = 4 x the median point spacing)")
+        ->capture_default_str();
+    cmd->add_option("--sensor", args->sensor,
+                    "x,y,z of the sensor: estimated normals point towards it (default: consistent tangent planes, "
+                    "flipped to point away from the centroid)");
+    cmd->add_flag("--draco", args->draco, "Compress the .glb with Draco (KHR_draco_mesh_compression)");
+    cmd->add_flag("--ascii", args->ascii, "Write ASCII PLY instead of binary");
+    cmd->callback([args] {
+      const Args& a = *args;
+      const auto format = cloud::FormatFromExtension(a.output, {cloud::FileFormat::kGlb, cloud::FileFormat::kPly});
+      if (a.draco && format != cloud::FileFormat::kGlb) throw OptionsError("--draco needs a .glb output");
+      cloud::PoissonOptions po = a.poisson;
+      if (!a.sensor.empty()) po.sensor_position = ParseVector3(a.sensor, "--sensor");
+      po.Check();
+      const cloud::PointCloud c = cloud::ReadCloudFile(a.input);
+      spdlog::info("read {} ({} points{}{})", a.input, c.size(), c.HasColors() ? ", colours" : "",
+                   c.HasNormals() ? ", normals" : "");
+      WriteMesh(a.output, RunPoisson(c, po), a.ascii, a.draco);
+    });
+  }
   // measure
   {
     struct Args {
@@ -232,7 +328,7 @@ void RegisterCloudCommands(CLI::App& app) {
     auto args = std::make_shared<Args>();
     CLI::App* cmd = app.add_subcommand("measure", "Lengths between point pairs (CSV) or chessboard corner spans vs true lengths");
     cmd->add_option("--pairs", args->pairs, "CSV 'label,x1,y1,z1,x2,y2,z2,true' (3D) or 'label,u1,v1,u2,v2,true' (left-image pixels)");
-    cmd->add_option("--cloud", args->cloud, "Snap 3D ends to this cloud (.ply): centroid of its points within --snap");
+    cmd->add_option("--cloud", args->cloud, "Snap 3D ends to this cloud (.ply or .pcd): centroid of its points within --snap");
     cmd->add_option("--snap", args->snap, "Snap radius (cloud units)")->capture_default_str();
     cmd->add_option("--disparity", args->disparity, "Disparity map of the rectified left image (pixel pairs, or chessboard corners)");
     cmd->add_option("--calib", args->calib, "Calibration with rectification (its Q reprojects disparities)");
@@ -249,41 +345,34 @@ void RegisterCloudCommands(CLI::App& app) {
       std::vector<cloud::LengthPair> pairs;
       if (!a.left.empty()) {
         if (a.calib.empty()) throw OptionsError("--chessboard-left needs --calib");
-        int cols = 0, rows = 0;
-        if (std::sscanf(a.board.c_str(), "%dx%d", &cols, &rows) != 2 || cols < 2 || rows < 2) {
-          throw OptionsError("--board must be COLSxROWS, e.g. 9x6");
-        }
-        const StereoCalibration calib = LoadStereoCalibration(a.calib);
-        if (!calib.HasRectification() || calib.Q.empty()) throw InputError(a.calib, "has no rectification (Q)");
-        // Corners are found in the raw images (rectification crops boards at the border)
-        // by the calibration module's detector, then mapped into rectified coordinates.
-        const calib::BoardSpec board = calib::ParseBoardSpec(a.board, a.square);
-        auto load = [&](const std::string& path, bool right) {
-          const auto found = calib::DetectChessboard(ReadImage(path, 0), board);
-          if (!found) throw InputError(path, fmt::format("no {}x{} chessboard found", cols, rows));
-          std::vector<cv::Point2f> corners = *found;
-          if (a.rectify) {
-            cv::undistortPoints(*found, corners, right ? calib.K2 : calib.K1, right ? calib.D2 : calib.D1,
-                                right ? calib.R2 : calib.R1, right ? calib.P2 : calib.P1);
-          }
-          return corners;
-        };
-        const auto left = load(a.left, false);
-        std::vector<Eigen::Vector3d> corners3d;
-        if (!a.disparity.empty()) {
-          const cv::Mat disparity = ReadDisparity(a.disparity);
-          for (const auto& c : left) corners3d.push_back(cloud::PointAtPixel(disparity, calib.Q, {c.x, c.y}, a.window));
-        } else if (!a.right.empty()) {
-          auto right = load(a.right, true);
-          // The detector may number the corners from the opposite end in one view.
-          if (std::abs(left.front().y - right.front().y) > std::abs(left.front().y - right.back().y)) {
-            std::reverse(right.begin(), right.end());
-          }
-          corners3d = cloud::TriangulateRectified(left, right, calib.Q);
-        } else {
+        if (a.disparity.empty() && a.right.empty()) {
           throw OptionsError("--chessboard-left needs --disparity or --chessboard-right");
         }
-        pairs = cloud::ChessboardSpans(corners3d, cols, rows, a.square, a.max_span);
+        const calib::BoardSpec board = calib::ParseBoardSpec(a.board, a.square);
+        cloud::ChessboardMeasureOptions mo;
+        mo.cols = board.inner_corners.width;
+        mo.rows = board.inner_corners.height;
+        mo.square = a.square;
+        mo.max_span = a.max_span;
+        mo.rectify = a.rectify;
+        mo.window = a.window;
+        const StereoCalibration calib = LoadStereoCalibration(a.calib);
+        if (!calib.HasRectification() || calib.Q.empty()) throw InputError(a.calib, "has no rectification (Q)");
+        // Corners are found by the calibration module's detector; cloud::ChessboardSpanPairs maps
+        // them into rectified coordinates (--rectify), triangulates them and builds the spans.
+        auto detect = [&](const std::string& path) {
+          const auto found = calib::DetectChessboard(ReadImage(path, 0), board);
+          if (!found) throw InputError(path, fmt::format("no {} chessboard found", a.board));
+          return *found;
+        };
+        const std::vector<cv::Point2f> left = detect(a.left);
+        if (!a.disparity.empty()) {
+          const cv::Mat disparity = ReadDisparity(a.disparity);
+          pairs = cloud::ChessboardSpanPairs(left, nullptr, &disparity, calib, mo);
+        } else {
+          const std::vector<cv::Point2f> right = detect(a.right);
+          pairs = cloud::ChessboardSpanPairs(left, &right, nullptr, calib, mo);
+        }
       } else if (!a.pairs.empty()) {
         cloud::LengthPairs lp = cloud::ReadLengthPairsCsv(a.pairs);
         pairs = lp.pairs;
@@ -297,7 +386,7 @@ void RegisterCloudCommands(CLI::App& app) {
         throw OptionsError("give --pairs CSV or --chessboard-left IMAGE");
       }
       cloud::PointCloud cloud;
-      if (!a.cloud.empty()) cloud = cloud::ReadPly(a.cloud);
+      if (!a.cloud.empty()) cloud = cloud::ReadCloudFile(a.cloud);
       const auto rows = cloud::MeasureLengths(pairs, a.cloud.empty() ? nullptr : &cloud, a.snap);
       const auto summary = cloud::Summarise(rows);
       const std::string report = cloud::FormatLengthReport(rows, summary);

@@ -7,13 +7,32 @@
 // mode POINTS. Chunks and buffer views are 4-byte aligned. The BIN chunk is
 // streamed from the arrays (no second copy) into a temporary file that replaces
 // `path` only when complete. Opens in three.js, Blender and the Khronos validator.
+//
+// With GlbOptions::draco, a mesh is written with KHR_draco_mesh_compression
+// (https://github.com/KhronosGroup/glTF/tree/main/extensions/2.0/Khronos/KHR_draco_mesh_compression):
+// the BIN chunk holds one Draco (edgebreaker) bitstream, the accessors carry no bufferView, and the
+// extension is listed in extensionsRequired (there is no uncompressed fallback). Positions are
+// quantised to `position_bits` over the largest side of the bounding box, so each coordinate moves
+// by at most that side / (2^bits - 1) / 2; accessor counts and POSITION min/max are those of the
+// bitstream decoded back with Draco's decoder. Draco builds its own copy of the mesh in memory.
 #include "vitrine/cloud/point_cloud.h"
 #include "vitrine/core/file_util.h"
 
 namespace vitrine::cloud {
 
+struct GlbOptions {
+  bool draco = false;      // KHR_draco_mesh_compression (meshes only: viewers decode triangles only)
+  int position_bits = 14;  // Draco quantisation of POSITION (1..30); colours stay exact 8-bit
+  int normal_bits = 10;    // and of NORMAL (octahedral, 1..30)
+  int compression_level = 7;  // 0 (fastest) .. 10 (smallest); Draco's speed = 10 - level
+  void Check() const;
+};
+
+// Largest error Draco's position quantisation can add to a coordinate of `mesh`.
+double DracoPositionTolerance(const TriangleMesh& mesh, int position_bits);
+
 // Throws InputError for an empty or inconsistent mesh/cloud.
-void WriteGlb(const fs::path& path, const TriangleMesh& mesh);
+void WriteGlb(const fs::path& path, const TriangleMesh& mesh, const GlbOptions& options = {});
 void WriteGlb(const fs::path& path, const PointCloud& cloud);
 
 }  // namespace vitrine::cloud

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <opencv2/calib3d.hpp>
 #include <sstream>
 
 #include "vitrine/cloud/spatial_hash.h"
@@ -183,6 +184,54 @@ std::vector<Eigen::Vector3d> TriangulateRectified(const std::vector<cv::Point2f>
     out.emplace_back(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
   }
   return out;
+}
+
+void ChessboardMeasureOptions::Check() const {
+  ProblemList problems("chessboard measure options");
+  problems.Require(cols >= 2 && rows >= 2, "the board needs at least 2x2 inner corners");
+  problems.Require(square > 0 && std::isfinite(square), "square must be > 0");
+  problems.Require(max_span >= 1, "max_span must be >= 1");
+  problems.Require(window >= 0, "window must be >= 0");
+  problems.ThrowIfAny();
+}
+
+std::vector<LengthPair> ChessboardSpanPairs(const std::vector<cv::Point2f>& left_corners,
+                                            const std::vector<cv::Point2f>* right_corners, const cv::Mat* disparity,
+                                            const StereoCalibration& calib, const ChessboardMeasureOptions& o) {
+  o.Check();
+  if (!right_corners && (!disparity || disparity->empty())) {
+    throw OptionsError("chessboard spans need the right view's corners or a disparity map");
+  }
+  if (!calib.HasRectification() || calib.Q.empty()) throw InputError("calibration", "has no rectification (Q)");
+  const std::size_t expected = static_cast<std::size_t>(o.cols) * o.rows;
+  auto check_count = [&](const std::vector<cv::Point2f>& c, const char* view) {
+    if (c.size() != expected) {
+      throw InputError(fmt::format("{} chessboard corners", view), fmt::format("{} corners for a {}x{} board", c.size(), o.cols, o.rows));
+    }
+  };
+  auto rectified = [&](const std::vector<cv::Point2f>& raw, bool right) {
+    if (!o.rectify) return raw;
+    std::vector<cv::Point2f> out;
+    cv::undistortPoints(raw, out, right ? calib.K2 : calib.K1, right ? calib.D2 : calib.D1, right ? calib.R2 : calib.R1,
+                        right ? calib.P2 : calib.P1);
+    return out;
+  };
+  check_count(left_corners, "left");
+  const std::vector<cv::Point2f> left = rectified(left_corners, false);
+  std::vector<Eigen::Vector3d> corners3d;
+  if (right_corners) {
+    check_count(*right_corners, "right");
+    std::vector<cv::Point2f> right = rectified(*right_corners, true);
+    // In a rectified pair a corner keeps its row in both views, so the first left corner's row
+    // tells which end the right view was numbered from.
+    if (std::abs(left.front().y - right.front().y) > std::abs(left.front().y - right.back().y)) {
+      std::reverse(right.begin(), right.end());
+    }
+    corners3d = TriangulateRectified(left, right, calib.Q);
+  } else {
+    for (const auto& c : left) corners3d.push_back(PointAtPixel(*disparity, calib.Q, {c.x, c.y}, o.window));
+  }
+  return ChessboardSpans(corners3d, o.cols, o.rows, o.square, o.max_span);
 }
 
 LengthSummary Summarise(const std::vector<LengthRow>& rows) {

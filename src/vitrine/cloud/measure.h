@@ -13,6 +13,7 @@
 
 #include "vitrine/cloud/point_cloud.h"
 #include "vitrine/core/file_util.h"
+#include "vitrine/core/stereo_calibration.h"
 
 namespace vitrine::cloud {
 
@@ -62,6 +63,28 @@ std::vector<LengthPair> ChessboardSpans(const std::vector<Eigen::Vector3d>& corn
 // 3D corners of a chessboard seen in a rectified pair: disparity = x_left - x_right per corner, then Q.
 std::vector<Eigen::Vector3d> TriangulateRectified(const std::vector<cv::Point2f>& left,
                                                   const std::vector<cv::Point2f>& right, const cv::Mat& Q);
+
+// `vitrine measure --chessboard-*`: spans between the inner corners of one chessboard seen by a
+// calibrated, rectified stereo rig, with the true lengths k * square.
+struct ChessboardMeasureOptions {
+  int cols = 9, rows = 6;  // inner corners per row x per column (cv::findChessboardCorners order)
+  double square = 0.025;   // square size, in the calibration's units
+  int max_span = 8;        // longest span, in squares
+  // The corners were found in the raw images (the detector is most reliable there: rectification
+  // crops boards at the border); map them into rectified coordinates with K, D, R1/R2, P1/P2.
+  bool rectify = false;
+  int window = 2;  // disparity mode: half size of the median window per corner (PointAtPixel)
+  void Check() const;
+};
+
+// 3D corners come from the right view's corners (triangulated: disparity = x_left - x_right; a
+// right view numbered from the opposite end, as the detector may do, is reversed first) or,
+// without right corners, from `disparity` (the left rectified image's map) at each left corner.
+// Throws OptionsError when neither is given, InputError for a calibration without Q or corner
+// counts that do not match the board.
+std::vector<LengthPair> ChessboardSpanPairs(const std::vector<cv::Point2f>& left_corners,
+                                            const std::vector<cv::Point2f>* right_corners, const cv::Mat* disparity,
+                                            const StereoCalibration& calib, const ChessboardMeasureOptions& options);
 
 LengthSummary Summarise(const std::vector<LengthRow>& rows);
 // CSV: label,measured,true,deviation,deviation_percent then summary lines ("# mean ...").

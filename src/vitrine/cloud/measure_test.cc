@@ -35,7 +35,6 @@ TEST(Measure, CsvPairsSnapToTheCloudAndSummarise) {
   cloud.points = {{0.001f, 0, 0}, {-0.001f, 0, 0}, {1.004f, 0, 0}, {0, 2, 0}};
   rows = MeasureLengths(pairs.pairs, &cloud, 0.01);
   EXPECT_NEAR(rows[0].measured, 1.004, 1e-6);
-  pairs.pairs.size();
   std::vector<LengthPair> far = {{"far", {5, 5, 5}, {0, 0, 0}, 1}};
   EXPECT_THROW(MeasureLengths(far, &cloud, 0.01), InputError);
   WriteFileAtomically(dir / "bad.csv", "label,x1\nq,1\n");
@@ -70,6 +69,66 @@ TEST(Measure, PixelPairsThroughDisparityAndChessboardSpansAreExact) {
   EXPECT_LT(t.max_abs, 1e-5);
   cv::Mat empty(480, 640, CV_32F, cv::Scalar(0));
   EXPECT_THROW(PointAtPixel(empty, Q, {10, 10}), InputError);
+}
+
+TEST(Measure, ChessboardSpanPairsFromRawDistortedViewsAreExact) {
+  // A real-looking rig: distortion, a slightly rotated right camera; rectified by OpenCV.
+  StereoCalibration calib = StereoCalibration::Ideal({640, 480}, 500.0, 319.5, 239.5, 0.1);
+  calib.D1 = (cv::Mat_<double>(1, 5) << -0.05, 0.01, 0.0005, -0.0003, 0);
+  calib.D2 = (cv::Mat_<double>(1, 5) << -0.04, 0.008, -0.0002, 0.0004, 0);
+  const cv::Mat rvec = (cv::Mat_<double>(3, 1) << 0.01, -0.02, 0.005);
+  cv::Rodrigues(rvec, calib.R);
+  calib.T = (cv::Mat_<double>(3, 1) << -0.1, 0.002, 0.001);
+  cv::stereoRectify(calib.K1, calib.D1, calib.K2, calib.D2, calib.image_size, calib.R, calib.T, calib.R1, calib.R2,
+                    calib.P1, calib.P2, calib.Q, cv::CALIB_ZERO_DISPARITY, 0);
+  // A tilted 9x6 board about 1 m away, in the left camera's frame.
+  std::vector<cv::Point3d> board;
+  for (int r = 0; r < 6; ++r) {
+    for (int c = 0; c < 9; ++c) board.emplace_back(-0.1 + 0.025 * c, -0.06 + 0.025 * r * std::cos(0.3), 1.0 + 0.025 * r * std::sin(0.3));
+  }
+  std::vector<cv::Point2d> l64, r64;
+  cv::projectPoints(board, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), calib.K1, calib.D1, l64);
+  cv::projectPoints(board, rvec, calib.T, calib.K2, calib.D2, r64);
+  std::vector<cv::Point2f> left(l64.begin(), l64.end()), right(r64.begin(), r64.end());
+
+  ChessboardMeasureOptions o;
+  o.cols = 9;
+  o.rows = 6;
+  o.square = 0.025;
+  o.rectify = true;
+  const auto spans = ChessboardSpanPairs(left, &right, nullptr, calib, o);
+  EXPECT_EQ(spans.size(), static_cast<std::size_t>(6 * (8 + 7 + 6 + 5 + 4 + 3 + 2 + 1) + 9 * (5 + 4 + 3 + 2 + 1)));
+  EXPECT_DOUBLE_EQ(spans.back().true_length, 8 * 0.025);  // the last span: 8 squares along row 5
+  const LengthSummary s = Summarise(MeasureLengths(spans));
+  EXPECT_LT(s.max_abs, 2e-5);  // what remains is undistortPoints' iterative inversion
+  // A right view numbered from the other end gives the same spans.
+  std::vector<cv::Point2f> reversed(right.rbegin(), right.rend());
+  EXPECT_LT(Summarise(MeasureLengths(ChessboardSpanPairs(left, &reversed, nullptr, calib, o))).max_abs, 2e-5);
+  // Skipping the rectification of raw corners is visibly wrong: the mapping matters.
+  o.rectify = false;
+  EXPECT_GT(Summarise(MeasureLengths(ChessboardSpanPairs(left, &right, nullptr, calib, o))).max_abs, 1e-3);
+
+  // Disparity mode: an ideal rectified rig and a fronto-parallel board at 1 m.
+  const auto ideal0 = StereoCalibration::Ideal({640, 480}, 500.0, 319.5, 239.5, 0.1);
+  StereoCalibration ideal = ideal0;
+  cv::stereoRectify(ideal.K1, ideal.D1, ideal.K2, ideal.D2, ideal.image_size, ideal.R, ideal.T, ideal.R1, ideal.R2,
+                    ideal.P1, ideal.P2, ideal.Q, cv::CALIB_ZERO_DISPARITY, 0);
+  const cv::Mat disparity(480, 640, CV_32F, cv::Scalar(50.0f));
+  std::vector<cv::Point2f> flat;
+  for (int r = 0; r < 6; ++r) {
+    for (int c = 0; c < 9; ++c) flat.emplace_back(static_cast<float>(500 * (-0.1 + 0.025 * c) + 319.5), static_cast<float>(500 * (-0.06 + 0.025 * r) + 239.5));
+  }
+  EXPECT_LT(Summarise(MeasureLengths(ChessboardSpanPairs(flat, nullptr, &disparity, ideal, o))).max_abs, 1e-5);
+
+  EXPECT_THROW(ChessboardSpanPairs(flat, nullptr, nullptr, ideal, o), OptionsError);
+  std::vector<cv::Point2f> short_list(flat.begin(), flat.end() - 1);
+  EXPECT_THROW(ChessboardSpanPairs(short_list, nullptr, &disparity, ideal, o), InputError);
+  StereoCalibration unrectified = ideal0;
+  unrectified.R1 = cv::Mat();
+  unrectified.Q = cv::Mat();
+  EXPECT_THROW(ChessboardSpanPairs(flat, nullptr, &disparity, unrectified, o), InputError);
+  o.square = 0;
+  EXPECT_THROW(ChessboardSpanPairs(flat, nullptr, &disparity, ideal, o), OptionsError);
 }
 
 }  // namespace

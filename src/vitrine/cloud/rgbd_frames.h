@@ -33,9 +33,8 @@ struct RgbdFrameOptions {
 std::vector<RgbdFrame> ListRgbdFrames(const fs::path& depth_dir, const fs::path& color_dir = {},
                                       const Trajectory* trajectory = nullptr, const RgbdFrameOptions& options = {});
 
-// Pose at time t: linear/slerp interpolation between the neighbouring samples; the
-// nearest sample within `max_gap` outside the trajectory's span; nullopt otherwise.
-std::optional<Eigen::Isometry3d> PoseAt(const Trajectory& trajectory, double t, double max_gap);
+// Pose at time t (core/trajectory_io.h).
+using vitrine::PoseAt;
 
 // Reads a depth frame as CV_32F metres (TUM PNG: value / depth_png_scale; PFM: metres).
 cv::Mat ReadDepthFrame(const fs::path& path, double depth_png_scale = 5000.0);
