@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -95,6 +96,27 @@ void WriteKittiTrajectory(const fs::path& path, const Trajectory& trajectory) {
     out += "\n";
   }
   WriteFileAtomically(path, out);
+}
+
+std::optional<Eigen::Isometry3d> PoseAt(const Trajectory& trajectory, double t, double max_gap) {
+  if (trajectory.empty()) return std::nullopt;
+  auto it = std::lower_bound(trajectory.begin(), trajectory.end(), t,
+                             [](const StampedPose& p, double time) { return p.timestamp < time; });
+  if (it == trajectory.begin() || it == trajectory.end()) {
+    const StampedPose& nearest = it == trajectory.end() ? trajectory.back() : trajectory.front();
+    if (std::abs(nearest.timestamp - t) > max_gap) return std::nullopt;
+    return nearest.world_from_camera;
+  }
+  const StampedPose& b = *it;
+  const StampedPose& a = *(it - 1);
+  const double span = b.timestamp - a.timestamp;
+  if (span > 2 * max_gap && std::min(t - a.timestamp, b.timestamp - t) > max_gap) return std::nullopt;
+  const double w = span > 0 ? (t - a.timestamp) / span : 0.0;
+  const Eigen::Quaterniond qa(a.world_from_camera.linear()), qb(b.world_from_camera.linear());
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+  pose.linear() = qa.slerp(w, qb).toRotationMatrix();
+  pose.translation() = (1 - w) * a.world_from_camera.translation() + w * b.world_from_camera.translation();
+  return pose;
 }
 
 }  // namespace vitrine

@@ -2,6 +2,7 @@
 // Camera trajectories in TUM (`t tx ty tz qx qy qz qw`, camera-to-world) and
 // KITTI (12 numbers: row-major 3x4 [R|t], camera-to-world) text formats.
 #include <Eigen/Geometry>
+#include <optional>
 #include <vector>
 
 #include "vitrine/core/file_util.h"
@@ -16,6 +17,11 @@ using Trajectory = std::vector<StampedPose>;
 
 // Throws InputError naming the file and line for malformed lines; '#' lines are comments.
 Trajectory ReadTumTrajectory(const fs::path& path);
+
+// Pose at time t (trajectory sorted by time): linear/slerp interpolation between the
+// neighbouring samples unless both are more than `max_gap` away (a hole in the
+// ground truth); the nearest sample within `max_gap` outside the span; nullopt otherwise.
+std::optional<Eigen::Isometry3d> PoseAt(const Trajectory& trajectory, double t, double max_gap);
 void WriteTumTrajectory(const fs::path& path, const Trajectory& trajectory);
 // KITTI files have no timestamps: poses get 0, 1, 2, ... unless `times` is given.
 Trajectory ReadKittiTrajectory(const fs::path& path);

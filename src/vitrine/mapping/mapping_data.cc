@@ -56,24 +56,11 @@ std::vector<FrameEntry> ReadFrameList(const fs::path& path) {
   return out;
 }
 
-// Linear interpolation / slerp between the bracketing poses; false outside the trajectory
-// or when the nearest poses are more than max_gap seconds apart.
-bool InterpolatePose(const Trajectory& traj, double t, Eigen::Isometry3d& pose, double max_gap = 0.05) {
-  if (traj.empty() || t < traj.front().timestamp || t > traj.back().timestamp) return false;
-  auto it = std::lower_bound(traj.begin(), traj.end(), t, [](const StampedPose& p, double x) { return p.timestamp < x; });
-  if (it == traj.begin()) {
-    pose = it->world_from_camera;
-    return true;
-  }
-  const StampedPose& b = *it;
-  const StampedPose& a = *(it - 1);
-  if (b.timestamp - a.timestamp > max_gap) return false;
-  const double s = (t - a.timestamp) / std::max(1e-12, b.timestamp - a.timestamp);
-  const Eigen::Quaterniond qa(a.world_from_camera.linear()), qb(b.world_from_camera.linear());
-  pose = Eigen::Isometry3d::Identity();
-  pose.linear() = qa.slerp(s, qb).toRotationMatrix();
-  pose.translation() = (1 - s) * a.world_from_camera.translation() + s * b.world_from_camera.translation();
-  return true;
+// Ground-truth pose at t (core's interpolation), 50 ms tolerance as TUM's tools use.
+bool InterpolatePose(const Trajectory& traj, double t, Eigen::Isometry3d& pose) {
+  const auto p = PoseAt(traj, t, 0.05);
+  if (p) pose = *p;
+  return p.has_value();
 }
 
 }  // namespace
