@@ -21,7 +21,7 @@ void RegisterCalibrateCommands(CLI::App& app);  // calibrate, rectify, split
 void RegisterSynthCommand(CLI::App& app);
 void RegisterStereoCommands(CLI::App& app);     // stereo (+ eval stereo via RegisterEvalCommands)
 void RegisterEvalCommands(CLI::App& app);       // eval <stereo|detect|...>
-void RegisterCloudCommands(CLI::App& app);      // reconstruct, filter, measure
+void RegisterCloudCommands(CLI::App& app);      // reconstruct, filter, mesh, measure
 void RegisterSurveyCommands(CLI::App& app);     // survey analyze
 void RegisterTwinCommands(CLI::App& app);       // mapping, yaw, twin
 void RegisterEvalStereoCommand(CLI::App& app);  // eval stereo
