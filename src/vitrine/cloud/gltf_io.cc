@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -27,6 +28,31 @@ constexpr int kArrayBuffer = 34962, kElementArrayBuffer = 34963;
 std::size_t Pad4(std::size_t n) { return (n + 3) & ~std::size_t{3}; }
 
 void WriteU32(std::ofstream& out, std::uint32_t v) { out.write(reinterpret_cast<const char*>(&v), 4); }
+
+// The GLB container: header, JSON chunk (padded with spaces), BIN chunk of `bin_bytes`
+// (a multiple of 4) whose content `write_bin` streams; written atomically.
+void WriteGlbContainer(const fs::path& path, const nlohmann::json& j, std::size_t bin_bytes,
+                       const std::function<void(std::ofstream&)>& write_bin) {
+  std::string json = j.dump();
+  json.resize(Pad4(json.size()), ' ');
+  const std::uint64_t total = 12 + 8 + json.size() + 8 + bin_bytes;
+  if (total > 0xFFFFFFFFull) throw InputError(path.string(), "model too large for one GLB file (4 GiB)");
+  WriteAtomically(path, [&](const fs::path& tmp) {
+    std::ofstream out(tmp, std::ios::binary);
+    if (!out) throw InputError(path.string(), "cannot open for writing");
+    WriteU32(out, kMagic);
+    WriteU32(out, 2);
+    WriteU32(out, static_cast<std::uint32_t>(total));
+    WriteU32(out, static_cast<std::uint32_t>(json.size()));
+    WriteU32(out, kJsonChunk);
+    out.write(json.data(), static_cast<std::streamsize>(json.size()));
+    WriteU32(out, static_cast<std::uint32_t>(bin_bytes));
+    WriteU32(out, kBinChunk);
+    write_bin(out);
+    out.close();
+    if (!out) throw InputError(path.string(), "write failed (disk full?)");
+  });
+}
 
 void WriteGlbImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& pos, const std::vector<Eigen::Vector3f>& nrm,
                   const std::vector<Rgb>& col, const std::vector<std::array<std::uint32_t, 3>>* tris) {
@@ -98,22 +124,7 @@ void WriteGlbImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& pos,
   j["accessors"] = accessors;
   j["bufferViews"] = views;
   j["buffers"] = nlohmann::json::array({{{"byteLength", offset}}});
-  std::string json = j.dump();
-  json.resize(Pad4(json.size()), ' ');
-  const std::uint64_t total = 12 + 8 + json.size() + 8 + offset;
-  if (total > 0xFFFFFFFFull) throw InputError(path.string(), "model too large for one GLB file (4 GiB)");
-
-  WriteAtomically(path, [&](const fs::path& tmp) {
-    std::ofstream out(tmp, std::ios::binary);
-    if (!out) throw InputError(path.string(), "cannot open for writing");
-    WriteU32(out, kMagic);
-    WriteU32(out, 2);
-    WriteU32(out, static_cast<std::uint32_t>(total));
-    WriteU32(out, static_cast<std::uint32_t>(json.size()));
-    WriteU32(out, kJsonChunk);
-    out.write(json.data(), static_cast<std::streamsize>(json.size()));
-    WriteU32(out, static_cast<std::uint32_t>(offset));
-    WriteU32(out, kBinChunk);
+  WriteGlbContainer(path, j, offset, [&](std::ofstream& out) {
     const char zeros[4] = {0, 0, 0, 0};
     auto pad = [&](std::size_t bytes) { out.write(zeros, static_cast<std::streamsize>(Pad4(bytes) - bytes)); };
     out.write(reinterpret_cast<const char*>(pos.data()), static_cast<std::streamsize>(n * 12));
@@ -148,8 +159,6 @@ void WriteGlbImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& pos,
       out.write(reinterpret_cast<const char*>(tris->data()), static_cast<std::streamsize>(tris->size() * 12));
     }
     pad(0);
-    out.close();
-    if (!out) throw InputError(path.string(), "write failed (disk full?)");
   });
 }
 
@@ -272,26 +281,10 @@ void WriteDracoGlb(const fs::path& path, const TriangleMesh& mesh, const GlbOpti
   j["bufferViews"] = nlohmann::json::array({{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", encoded.size()}}});
   const std::size_t bin = Pad4(encoded.size());
   j["buffers"] = nlohmann::json::array({{{"byteLength", bin}}});
-  std::string json = j.dump();
-  json.resize(Pad4(json.size()), ' ');
-  const std::uint64_t total = 12 + 8 + json.size() + 8 + bin;
-  if (total > 0xFFFFFFFFull) throw InputError(path.string(), "model too large for one GLB file (4 GiB)");
-  WriteAtomically(path, [&](const fs::path& tmp) {
-    std::ofstream out(tmp, std::ios::binary);
-    if (!out) throw InputError(path.string(), "cannot open for writing");
-    WriteU32(out, kMagic);
-    WriteU32(out, 2);
-    WriteU32(out, static_cast<std::uint32_t>(total));
-    WriteU32(out, static_cast<std::uint32_t>(json.size()));
-    WriteU32(out, kJsonChunk);
-    out.write(json.data(), static_cast<std::streamsize>(json.size()));
-    WriteU32(out, static_cast<std::uint32_t>(bin));
-    WriteU32(out, kBinChunk);
+  WriteGlbContainer(path, j, bin, [&](std::ofstream& out) {
     out.write(encoded.data(), static_cast<std::streamsize>(encoded.size()));
     const char zeros[4] = {0, 0, 0, 0};
     out.write(zeros, static_cast<std::streamsize>(bin - encoded.size()));
-    out.close();
-    if (!out) throw InputError(path.string(), "write failed (disk full?)");
   });
 }
 
