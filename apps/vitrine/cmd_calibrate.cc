@@ -82,6 +82,7 @@ void RegisterCalibrateCommands(CLI::App& app) {
     cmd->add_option("--alpha", args->options.rectify_alpha, "stereoRectify alpha (0 valid pixels only, 1 all, -1 default)")->capture_default_str();
     cmd->add_option("--subpix-window", args->options.detection.subpix_half_window, "cornerSubPix half window")->capture_default_str();
     cmd->add_flag("--rational", args->options.rational_model, "8-coefficient rational distortion (wide-angle lenses)");
+    cmd->add_option("--max-view-rms", args->options.max_view_rms_px, "Drop pairs whose stereo reprojection RMS exceeds this (px) and recalibrate (0: keep all)")->capture_default_str();
     cmd->add_flag("!--free-intrinsics", args->options.fix_intrinsic, "Refine intrinsics in stereoCalibrate too");
     cmd->add_option("--threads", args->options.threads, "Corner detection threads (0 = all cores)");
     cmd->callback([args] {

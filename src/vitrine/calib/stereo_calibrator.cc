@@ -56,6 +56,7 @@ void StereoCalibrationOptions::Check() const {
   p.Require(min_views >= 3, "min_views must be at least 3");
   p.Require(rectify_alpha == -1 || (rectify_alpha >= 0 && rectify_alpha <= 1), "rectify_alpha must be -1 or in [0, 1]");
   p.Require(warn_rms_px > 0 && warn_epipolar_px > 0, "warning thresholds must be positive");
+  p.Require(max_view_rms_px >= 0, "max view RMS must be >= 0 (0: keep every pair)");
   p.ThrowIfAny();
 }
 
@@ -155,14 +156,51 @@ StereoCalibrationReport CalibrateStereo(const std::vector<StereoImagePair>& pair
       cv::calibrateCamera(object_points, right_points, size, c.K2, c.D2, rvecs, tvecs, model_flags, criteria);
   cv::Mat per_view;
   const int stereo_flags = model_flags | (options.fix_intrinsic ? cv::CALIB_FIX_INTRINSIC : cv::CALIB_USE_INTRINSIC_GUESS);
-  report.stereo_rms_px = cv::stereoCalibrate(object_points, left_points, right_points, c.K1, c.D1, c.K2, c.D2, size, c.R,
-                                             c.T, c.E, c.F, per_view, stereo_flags, criteria);
+  std::vector<std::vector<cv::Point3f>> stereo_objects = object_points;
+  std::vector<std::vector<cv::Point2f>> stereo_left = left_points, stereo_right = right_points;
+  std::vector<int> stereo_index = used_index;
+  for (int round = 0;; ++round) {
+    report.stereo_rms_px = cv::stereoCalibrate(stereo_objects, stereo_left, stereo_right, c.K1, c.D1, c.K2, c.D2, size, c.R,
+                                               c.T, c.E, c.F, per_view, stereo_flags, criteria);
+    for (std::size_t v = 0; v < stereo_index.size(); ++v) {
+      report.frames[stereo_index[v]].rms_left_px = per_view.at<double>(static_cast<int>(v), 0);
+      report.frames[stereo_index[v]].rms_right_px = per_view.at<double>(static_cast<int>(v), 1);
+    }
+    if (options.max_view_rms_px <= 0 || round == 3) break;
+    // Drop the pairs above the threshold, worst first, keeping at least min_views.
+    std::vector<int> order(stereo_index.size());
+    for (std::size_t v = 0; v < order.size(); ++v) order[v] = static_cast<int>(v);
+    auto worst = [&](int v) { return std::max(per_view.at<double>(v, 0), per_view.at<double>(v, 1)); };
+    std::sort(order.begin(), order.end(), [&](int a, int b) { return worst(a) > worst(b); });
+    std::vector<bool> drop(order.size(), false);
+    int kept = static_cast<int>(order.size()), dropped = 0;
+    for (int v : order) {
+      if (worst(v) <= options.max_view_rms_px || kept <= options.min_views) break;
+      drop[v] = true;
+      --kept, ++dropped;
+      FrameReport& f = report.frames[stereo_index[v]];
+      f.used = false;
+      f.skip_reason = fmt::format("stereo reprojection RMS {:.2f} px above {:.2f} px (halves not exposed together?)", worst(v), options.max_view_rms_px);
+    }
+    if (dropped == 0) break;
+    std::vector<std::vector<cv::Point3f>> o2;
+    std::vector<std::vector<cv::Point2f>> l2, r2;
+    std::vector<int> i2;
+    for (std::size_t v = 0; v < drop.size(); ++v) {
+      if (drop[v]) continue;
+      o2.push_back(stereo_objects[v]);
+      l2.push_back(stereo_left[v]);
+      r2.push_back(stereo_right[v]);
+      i2.push_back(stereo_index[v]);
+    }
+    spdlog::info("dropped {} pair(s) with stereo RMS above {:.2f} px; recalibrating on {}", dropped, options.max_view_rms_px, kept);
+    stereo_objects = std::move(o2), stereo_left = std::move(l2), stereo_right = std::move(r2), stereo_index = std::move(i2);
+  }
+  report.used_views = static_cast<int>(stereo_index.size());
+  left_points = stereo_left;
+  right_points = stereo_right;
   c.rms_px = report.stereo_rms_px;
   c.T = c.T.reshape(1, 3);
-  for (std::size_t v = 0; v < used_index.size(); ++v) {
-    report.frames[used_index[v]].rms_left_px = per_view.at<double>(static_cast<int>(v), 0);
-    report.frames[used_index[v]].rms_right_px = per_view.at<double>(static_cast<int>(v), 1);
-  }
   std::tie(report.valid_roi_left, report.valid_roi_right) = ComputeRectification(c, options.rectify_alpha);
   std::tie(report.epipolar_mean_px, report.epipolar_max_px) = RectifiedEpipolarError(c, left_points, right_points);
   report.baseline = -c.BaselineX();

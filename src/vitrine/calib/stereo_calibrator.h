@@ -32,6 +32,11 @@ struct StereoCalibrationOptions {
   double rectify_alpha = 0;    // stereoRectify alpha: 0 keeps only valid pixels, 1 keeps all, -1 OpenCV's default
   double warn_rms_px = 1.0;    // warn above this stereo RMS
   double warn_epipolar_px = 1.0;
+  // > 0: pairs whose per-view stereo RMS (the worse of the two views) exceeds this are
+  // dropped and stereoCalibrate is run again on the rest (up to 3 rounds, never below
+  // min_views). For rigs whose halves are not always exposed together: those pairs see
+  // the board at two instants and bias R and T.
+  double max_view_rms_px = 0;
   int threads = 0;             // corner detection threads (0 = all cores)
   void Check() const;
 };

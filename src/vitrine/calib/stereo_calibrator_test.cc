@@ -90,6 +90,27 @@ TEST(StereoCalibration, ElpUsbCameraMetricBaselineAndSwapWarning) {
   EXPECT_TRUE(swap_warning);
 }
 
+// Ten of the ELP's 34 pairs were exposed at different instants (per-view stereo RMS ~3 px
+// against ~1.3 px): dropping them brings the stereo RMS down to the mono level.
+TEST(StereoCalibration, ElpDroppingUnsynchronisedPairsRestoresTheStereoRms) {
+  StereoCalibrationOptions o = Options(0.025);
+  o.max_view_rms_px = 2.0;
+  const auto report = CalibrateStereo(ElpPairs(false), o);
+  EXPECT_EQ(report.used_views, 24);
+  EXPECT_LT(report.stereo_rms_px, 0.5);
+  EXPECT_LT(report.epipolar_mean_px, 0.2);
+  EXPECT_NEAR(report.baseline, 0.0578, 0.001);
+  int dropped = 0;
+  for (const auto& f : report.frames) dropped += f.skip_reason.find("stereo reprojection RMS") != std::string::npos;
+  EXPECT_EQ(dropped, 10);
+  // Never below min_views, whatever the threshold.
+  o.max_view_rms_px = 0.01;
+  o.min_views = 8;
+  EXPECT_EQ(CalibrateStereo(ElpPairs(false), o).used_views, 8);
+  o.max_view_rms_px = -1;
+  EXPECT_THROW(CalibrateStereo(ElpPairs(false), o), OptionsError);
+}
+
 TEST(StereoCalibration, RectificationAlignsRowsOfRedetectedCorners) {
   const auto report = CalibrateStereo(OpenCvSamplePairs(), Options(1.0));
   Rectifier rectifier(report.calibration);
