@@ -42,6 +42,7 @@ struct VoxelMap::Impl {
   // Scratch kept between calls (no per-frame allocation).
   CellMap bin_index{4096};
   std::vector<Bin> bins;  // the last Insert()'s points summed per voxel
+  std::vector<std::uint8_t> is_new;  // per bin: its voxel is not in the map yet
 
   void UpdateFromBins(const VoxelMapOptions& options);
 
@@ -136,23 +137,7 @@ void VoxelMap::InsertBinsOf(const VoxelMap& finer) {
 
 void VoxelMap::Impl::UpdateFromBins(const VoxelMapOptions& options) {
   const float cap = static_cast<float>(options.max_count);
-  // The map's voxels are spread over megabytes: two prefetch stages, the index slot 16
-  // bins ahead, then (its slot now cached) the voxel 8 bins ahead, so that the updates
-  // below mostly hit the cache.
-  const std::size_t nb = bins.size();
-  for (std::size_t bi = 0; bi < nb; ++bi) {
-    if (bi + 16 < nb) index.Prefetch(bins[bi + 16].key);
-    if (bi + 8 < nb) {
-      const std::uint32_t ahead = index.Find(bins[bi + 8].key);
-      if (ahead != CellMap::kNone) __builtin_prefetch(&cells[ahead], 1);
-    }
-    const Bin& b = bins[bi];
-    const std::uint32_t id = index.FindOrInsert(b.key, static_cast<std::uint32_t>(cells.size()));
-    if (id == cells.size()) {
-      cells.emplace_back();
-      cells.back().key = b.key;
-    }
-    Cell& c = cells[id];
+  auto update = [&](Cell& c, const Bin& b) {
     // Saturate: keep the mean, make room for the new evidence (at most `cap` points' worth).
     const float room = std::max(cap - b.n, 0.0f);
     if (c.n > room) {
@@ -166,6 +151,37 @@ void VoxelMap::Impl::UpdateFromBins(const VoxelMapOptions& options) {
     c.n += b.n * take;
     for (int k = 0; k < 3; ++k) c.rgb[k] += b.rgb[k] * take;
     if (c.hits < options.max_count) ++c.hits;
+  };
+  // 1. Voxels already in the map (most of them once a room has been seen): each bin has its
+  // own voxel, so the bins are updated in parallel with read-only lookups. The map's voxels
+  // are spread over megabytes: two prefetch stages, the index slot 16 bins ahead, then (its
+  // slot now cached) the voxel 8 bins ahead.
+  const int nb = static_cast<int>(bins.size());
+  is_new.assign(bins.size(), 0);
+  ParallelFor(nb, 0, [&](int begin, int end) {
+    for (int bi = begin; bi < end; ++bi) {
+      if (bi + 16 < end) index.Prefetch(bins[bi + 16].key);
+      if (bi + 8 < end) {
+        const std::uint32_t ahead = index.Find(bins[bi + 8].key);
+        if (ahead != CellMap::kNone) __builtin_prefetch(&cells[ahead], 1);
+      }
+      const std::uint32_t id = index.Find(bins[bi].key);
+      if (id == CellMap::kNone) {
+        is_new[bi] = 1;
+      } else {
+        update(cells[id], bins[bi]);
+      }
+    }
+  }, 4096);
+  // 2. New voxels, in bin order (deterministic ids for any thread count).
+  for (int bi = 0; bi < nb; ++bi) {
+    if (!is_new[bi]) continue;
+    const std::uint32_t id = index.FindOrInsert(bins[bi].key, static_cast<std::uint32_t>(cells.size()));
+    if (id == cells.size()) {
+      cells.emplace_back();
+      cells.back().key = bins[bi].key;
+    }
+    update(cells[id], bins[bi]);
   }
 }
 
