@@ -8,40 +8,15 @@
 #include <open3d/io/TriangleMeshIO.h>
 #include <random>
 
+#include "vitrine/cloud/cloud_test_util.h"
 #include "vitrine/core/error.h"
 #include "vitrine/testing/test_utils.h"
 
 namespace vitrine::cloud {
 namespace {
 
-PointCloud RandomCloud(std::size_t n, bool normals, bool colors, unsigned seed = 1) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> pos(-5, 5);
-  std::uniform_int_distribution<int> c(0, 255);
-  PointCloud cloud;
-  for (std::size_t i = 0; i < n; ++i) {
-    cloud.points.emplace_back(pos(rng), pos(rng), pos(rng));
-    if (normals) cloud.normals.push_back(Eigen::Vector3f(pos(rng), pos(rng), pos(rng)).normalized());
-    if (colors) cloud.colors.push_back({static_cast<std::uint8_t>(c(rng)), static_cast<std::uint8_t>(c(rng)),
-                                        static_cast<std::uint8_t>(c(rng))});
-  }
-  return cloud;
-}
-
-void ExpectSameCloud(const PointCloud& a, const PointCloud& b) {
-  ASSERT_EQ(a.size(), b.size());
-  ASSERT_EQ(a.colors.size(), b.colors.size());
-  ASSERT_EQ(a.normals.size(), b.normals.size());
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    ASSERT_EQ(a.points[i], b.points[i]) << i;  // shortest round-trip text and raw binary are exact
-    if (a.HasColors()) {
-      ASSERT_EQ(a.colors[i], b.colors[i]) << i;
-    }
-    if (a.HasNormals()) {
-      ASSERT_EQ(a.normals[i], b.normals[i]) << i;
-    }
-  }
-}
+using test::ExpectSameCloud;
+using test::RandomCloud;
 
 TEST(Ply, RoundTripBinaryAndAscii) {
   testing::TempDir dir;

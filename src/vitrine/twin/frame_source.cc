@@ -52,9 +52,10 @@ class CaptureSource final : public FrameSource {
       if (live_) {
         f.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
       } else {
-        // Container timestamps when present (variable frame rate), else index / fps.
-        const double ms = options_.fps > 0 ? -1 : cap_.get(cv::CAP_PROP_POS_MSEC);
-        f.time_s = ms >= 0 && index > 0 && ms > 0 ? ms / 1000.0 : index / fps_;
+        // Container timestamps (variable frame rate) unless --fps overrides them; a backend
+        // that reports none gives 0 after the first frame, then index / fps is used.
+        const double ms = options_.fps > 0 ? 0.0 : cap_.get(cv::CAP_PROP_POS_MSEC);
+        f.time_s = ms > 0 ? ms / 1000.0 : index / fps_;
       }
       f.time_s = std::max(f.time_s, last_time_);  // never backwards
       last_time_ = f.time_s;
