@@ -7,8 +7,14 @@
 #include <array>
 #include <bit>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <memory>
+
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#define VITRINE_CLOUD_X86 1
+#endif
 
 #include "vitrine/cloud/spatial_hash.h"
 #include "vitrine/core/error.h"
@@ -409,6 +415,164 @@ Eigen::Vector3d SmallestEigenvector(const Eigen::Matrix3d& covariance) {
 
 namespace {
 
+// The normal search's candidates of one run of points, copied out of the grid into
+// contiguous arrays: the kernels below then run over one long array instead of many short
+// column runs. Eight +inf slots follow the last candidate, so whole vectors can be read.
+struct Candidates {
+  std::vector<float> x, y, z;
+  std::vector<std::uint32_t> id;  // the point's index in the grid's order
+  std::size_t size = 0;
+
+  template <typename RangeT>
+  void Gather(const float* X, const float* Y, const float* Z, const std::vector<RangeT>& ranges) {
+    size = 0;
+    for (const auto& r : ranges) size += r.end - r.begin;
+    constexpr float kInf = std::numeric_limits<float>::infinity();
+    x.resize(size + 8);
+    y.resize(size + 8);
+    z.resize(size + 8);
+    id.resize(size);
+    std::size_t t = 0;
+    for (const auto& r : ranges) {
+      const std::size_t n = r.end - r.begin;
+      std::copy_n(X + r.begin, n, x.begin() + static_cast<std::ptrdiff_t>(t));
+      std::copy_n(Y + r.begin, n, y.begin() + static_cast<std::ptrdiff_t>(t));
+      std::copy_n(Z + r.begin, n, z.begin() + static_cast<std::ptrdiff_t>(t));
+      for (std::uint32_t j = r.begin; j < r.end; ++j) id[t++] = j;
+    }
+    std::fill_n(x.begin() + static_cast<std::ptrdiff_t>(size), 8, kInf);
+    std::fill_n(y.begin() + static_cast<std::ptrdiff_t>(size), 8, kInf);
+    std::fill_n(z.begin() + static_cast<std::ptrdiff_t>(size), 8, kInf);
+  }
+};
+
+// The squared float distance of every candidate to p goes to d2 (size + 8 slots), and
+// within[b] counts those <= bound[b].
+constexpr int kLadderSteps = 6;
+
+void LadderDistancesScalar(const Candidates& c, float px, float py, float pz, const float* bound, float* d2,
+                           std::uint32_t* within) {
+  static_assert(kLadderSteps == 6);
+  // Locals: an array would round-trip through memory per candidate.
+  std::uint32_t w0 = 0, w1 = 0, w2 = 0, w3 = 0, w4 = 0, w5 = 0;
+  for (std::size_t t = 0; t < c.size; ++t) {
+    const float dx = c.x[t] - px, dy = c.y[t] - py, dz = c.z[t] - pz;
+    const float e = dx * dx + dy * dy + dz * dz;
+    d2[t] = e;
+    w0 += e <= bound[0];
+    w1 += e <= bound[1];
+    w2 += e <= bound[2];
+    w3 += e <= bound[3];
+    w4 += e <= bound[4];
+    w5 += e <= bound[5];
+  }
+  within[0] = w0, within[1] = w1, within[2] = w2, within[3] = w3, within[4] = w4, within[5] = w5;
+}
+
+// Positions of the candidates with d2 <= keep, in order; sel needs 8 spare slots.
+std::size_t SelectWithinScalar(const float* d2, std::size_t n, float keep, std::uint32_t* sel) {
+  std::size_t kept = 0;
+  for (std::uint32_t t = 0; t < n; ++t) {  // branch-free compaction
+    sel[kept] = t;
+    kept += d2[t] <= keep;
+  }
+  return kept;
+}
+
+#ifdef VITRINE_CLOUD_X86
+__attribute__((target("avx2"))) std::uint32_t NegatedLaneSum(__m256i v) {
+  alignas(32) std::int32_t lanes[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), v);
+  std::int32_t s = 0;
+  for (const std::int32_t l : lanes) s += l;
+  return static_cast<std::uint32_t>(-s);
+}
+
+// No FMA on purpose: the same rounding as the scalar kernel, so both pick the same candidates.
+// The +inf padding counts nowhere.
+__attribute__((target("avx2"))) void LadderDistancesAvx2(const Candidates& c, float px, float py, float pz, const float* bound,
+                                                        float* d2, std::uint32_t* within) {
+  const __m256 vx = _mm256_set1_ps(px), vy = _mm256_set1_ps(py), vz = _mm256_set1_ps(pz);
+  __m256i count[kLadderSteps];  // minus the counts (compare masks are -1)
+  for (int b = 0; b < kLadderSteps; ++b) count[b] = _mm256_setzero_si256();
+  const float *X = c.x.data(), *Y = c.y.data(), *Z = c.z.data();
+  for (std::size_t t = 0; t < c.size; t += 8) {
+    const __m256 dx = _mm256_sub_ps(_mm256_loadu_ps(X + t), vx);
+    const __m256 dy = _mm256_sub_ps(_mm256_loadu_ps(Y + t), vy);
+    const __m256 dz = _mm256_sub_ps(_mm256_loadu_ps(Z + t), vz);
+    const __m256 e = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)), _mm256_mul_ps(dz, dz));
+    _mm256_storeu_ps(d2 + t, e);
+    for (int b = 0; b < kLadderSteps; ++b) {
+      count[b] = _mm256_add_epi32(count[b], _mm256_castps_si256(_mm256_cmp_ps(e, _mm256_set1_ps(bound[b]), _CMP_LE_OQ)));
+    }
+  }
+  for (int b = 0; b < kLadderSteps; ++b) within[b] = NegatedLaneSum(count[b]);
+}
+
+// For each 8-bit mask, the positions of its set bits packed to the front (one byte each).
+const std::array<std::uint64_t, 256>& CompressTable() {
+  static const std::array<std::uint64_t, 256> table = [] {
+    std::array<std::uint64_t, 256> t{};
+    for (int m = 0; m < 256; ++m) {
+      int k = 0;
+      for (int b = 0; b < 8; ++b) {
+        if (m & (1 << b)) t[m] |= static_cast<std::uint64_t>(b) << (8 * k++);
+      }
+    }
+    return t;
+  }();
+  return table;
+}
+
+// d2 past n must be +inf (as LadderDistancesAvx2 leaves it).
+__attribute__((target("avx2"))) std::size_t SelectWithinAvx2(const float* d2, std::size_t n, float keep, std::uint32_t* sel) {
+  const auto& table = CompressTable();
+  const __m256 vk = _mm256_set1_ps(keep);
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  std::size_t kept = 0;
+  for (std::size_t t = 0; t < n; t += 8) {
+    const int mask = _mm256_movemask_ps(_mm256_cmp_ps(_mm256_loadu_ps(d2 + t), vk, _CMP_LE_OQ));
+    const __m256i pos = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(static_cast<long long>(table[mask])));
+    const __m256i idx = _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(t)), _mm256_permutevar8x32_epi32(lane, pos));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(sel + kept), idx);
+    kept += static_cast<std::size_t>(std::popcount(static_cast<unsigned>(mask)));
+  }
+  return kept;
+}
+#endif
+
+// Moves the k smallest of keys[0, n) to the front; returns min(n, k). The ladder leaves
+// only a few too many: dropping the largest one by one beats nth_element's unpredictable
+// branches at these sizes.
+std::size_t KeepNearest(std::uint64_t* keys, std::size_t n, std::size_t k) {
+  if (n <= k) return n;
+  if (n - k > 12) {
+    std::nth_element(keys, keys + (k - 1), keys + n);
+    return k;
+  }
+  while (n > k) {
+    std::size_t far = 0;
+    std::uint64_t farthest = keys[0];  // in a register: no load on the dependency chain
+    for (std::size_t t = 1; t < n; ++t) {
+      const bool beyond = keys[t] > farthest;
+      farthest = beyond ? keys[t] : farthest;
+      far = beyond ? t : far;
+    }
+    keys[far] = keys[--n];
+  }
+  return n;
+}
+
+bool UseAvx2Kernels() {
+#ifdef VITRINE_CLOUD_X86
+  static const bool use = std::getenv("VITRINE_NO_AVX2") == nullptr && __builtin_cpu_supports("avx2");
+  return use;
+#else
+  return false;
+#endif
+}
+
+
 // Points bucketed into vertical columns (square cells of edge `cell` in x, y), each
 // column sorted by z, copied into contiguous float arrays. Any box's neighbourhood
 // is then a few contiguous runs, one per nearby column, found with one hash lookup
@@ -481,32 +645,53 @@ class ColumnGrid {
 
   // Appends the runs of points within the box [lo, hi] dilated by `radius` (a superset:
   // whole columns in x, y, exact in z).
-  void RangesNear(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi, double radius, std::vector<Range>& out) const {
+  // A nearby column and the run of its points last found near a query.
+  struct ColumnCursor {
+    std::uint32_t column, begin, end;
+  };
+
+  // The columns that can hold points within `radius` of column `col`'s cell: the hash
+  // lookups a column's runs would otherwise repeat.
+  void ColumnsNear(std::size_t col, double radius, std::vector<ColumnCursor>& out) const {
     out.clear();
-    const std::int64_t x0 = CellX(static_cast<float>(lo.x() - radius)), x1 = CellX(static_cast<float>(hi.x() + radius));
-    const std::int64_t y0 = CellY(static_cast<float>(lo.y() - radius)), y1 = CellY(static_cast<float>(hi.y() + radius));
+    const int reach = static_cast<int>(std::ceil(radius * inv_cell_));
+    for (int cx = std::max(col_x_[col] - reach, 0); cx <= col_x_[col] + reach; ++cx) {
+      for (int cy = std::max(col_y_[col] - reach, 0); cy <= col_y_[col] + reach; ++cy) {
+        if (cx >= kMaxCellIndex || cy >= kMaxCellIndex) continue;
+        const std::uint32_t c = columns_.Find(ColumnKey(cx, cy));
+        if (c != CellMap::kNone) out.push_back({c, start_[c], start_[c]});
+      }
+    }
+  }
+
+  // Runs of the points of `columns` (from ColumnsNear with at least `radius`) that can lie
+  // within `radius` of the box [lo, hi] inside the column's cell. Successive queries of one
+  // column's runs move up in z, so each cursor steps from where it was instead of searching.
+  void RangesNear(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi, double radius, std::vector<ColumnCursor>& columns,
+                  std::vector<Range>& out) const {
+    out.clear();
     const double r2 = radius * radius;
     const float zlo = lo.z() - static_cast<float>(radius), zhi = hi.z() + static_cast<float>(radius);
-    // Squared gap between [lo, hi] and the column slab [i, i + 1) * cell along one axis.
-    auto gap2 = [&](double a, double b, double origin, std::int64_t i) {
+    // Squared gap between [a, b] and the column slab [i, i + 1) * cell along one axis.
+    auto gap2 = [&](double a, double b, double origin, int i) {
       const double s0 = origin + static_cast<double>(i) * cell_, s1 = s0 + cell_;
       const double g = a > s1 ? a - s1 : (b < s0 ? s0 - b : 0.0);
       return g * g;
     };
-    for (std::int64_t cx = std::max<std::int64_t>(x0, 0); cx <= x1; ++cx) {
-      const double gx = gap2(lo.x(), hi.x(), ox_, cx);
-      if (gx > r2) continue;
-      for (std::int64_t cy = std::max<std::int64_t>(y0, 0); cy <= y1; ++cy) {
-        if (gx + gap2(lo.y(), hi.y(), oy_, cy) > r2) continue;
-        if (cx >= kMaxCellIndex || cy >= kMaxCellIndex) continue;
-        const std::uint32_t c = columns_.Find(ColumnKey(static_cast<int>(cx), static_cast<int>(cy)));
-        if (c == CellMap::kNone) continue;
-        const float* zb = z_.data() + start_[c];
-        const float* ze = z_.data() + start_[c + 1];
-        const auto b = static_cast<std::uint32_t>(std::lower_bound(zb, ze, zlo) - z_.data());
-        const auto e = static_cast<std::uint32_t>(std::upper_bound(zb, ze, zhi) - z_.data());
-        if (b < e) out.push_back({b, e});
-      }
+    const float* z = z_.data();
+    for (ColumnCursor& cur : columns) {
+      const std::uint32_t c = cur.column;
+      if (gap2(lo.x(), hi.x(), ox_, col_x_[c]) + gap2(lo.y(), hi.y(), oy_, col_y_[c]) > r2) continue;
+      const std::uint32_t first = start_[c], last = start_[c + 1];
+      std::uint32_t b = cur.begin, e = std::max(cur.end, b);
+      while (b < last && z[b] < zlo) ++b;  // first z >= zlo
+      while (b > first && z[b - 1] >= zlo) --b;
+      e = std::max(e, b);
+      while (e < last && z[e] <= zhi) ++e;  // first z > zhi
+      while (e > b && z[e - 1] > zhi) --e;
+      cur.begin = b;
+      cur.end = e;
+      if (b < e) out.push_back({b, e});
     }
   }
 
@@ -525,6 +710,7 @@ class ColumnGrid {
 
 }  // namespace
 
+
 std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const NormalOptions& options) {
   options.Check();
   cloud.Check();
@@ -532,101 +718,128 @@ std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const Norm
   if (cloud.empty()) return normals;
   const double r2 = options.radius * options.radius;
   const std::size_t max_nn = static_cast<std::size_t>(options.max_neighbours);
-  // Two levels: the max_nn nearest usually lie within half the radius (dense depth-camera
-  // surfaces); when at least max_nn points are that close no farther point can be among
-  // the nearest, so the full-radius candidates are gathered only where needed.
-  const double r_inner = options.radius * 0.5;
-  const ColumnGrid grid(cloud.points, r_inner, options.threads);
+  // Two levels. Neighbouring points have about the same distance to their max_nn-th
+  // neighbour, so a run of points first gathers candidates only a little beyond the last
+  // point's; a point with at least max_nn candidates that close cannot have a farther one
+  // among its nearest, and only the others gather the full radius.
+  const double cell = options.radius * 0.5 * (1 + 1e-3);  // widened radii still reach only two columns
+  const ColumnGrid grid(cloud.points, cell, options.threads);
   const float* X = grid.x();
   const float* Y = grid.y();
   const float* Z = grid.z();
   // Candidate sets are gathered a little wider than the float bounds below use.
   constexpr double kWiden = 1 + 1e-4;
+  constexpr double kGatherMargin = 1.22;
+  const bool avx2 = options.simd && UseAvx2Kernels();
   ParallelFor(static_cast<int>(grid.column_count()), options.threads, [&](int begin, int end) {
-    std::vector<ColumnGrid::Range> inner, outer;
+    std::vector<ColumnGrid::Range> ranges;
+    std::vector<ColumnGrid::ColumnCursor> columns, outer_columns;
+    Candidates inner, outer;
     std::vector<float> d2;
     std::vector<std::uint32_t> sel;
-    std::vector<std::uint64_t> near;  // (float bits of d^2) << 32 | sorted index: integer order = distance order
+    std::vector<std::uint64_t> near, band;  // (float bits of d^2) << 32 | sorted index: integer order = distance order
+    // Squared distance to the max_nn-th neighbour of the last point; the first guess is a
+    // plane sampled at a quarter of the radius.
+    float expect2 = static_cast<float>(r2 * 0.4);
     for (int col = begin; col < end; ++col) {
-      // Points of the column in runs of at most r_inner in z share their candidate sets.
+      // Points of the column in runs of at most `cell` in z share their candidate sets.
       const std::uint32_t cb = grid.ColumnBegin(col), ce = grid.ColumnEnd(col);
+      grid.ColumnsNear(col, options.radius * kWiden, columns);
+      outer_columns = columns;
       for (std::uint32_t rb = cb; rb < ce;) {
         std::uint32_t re = rb + 1;
-        while (re < ce && Z[re] - Z[rb] <= static_cast<float>(r_inner)) ++re;
+        while (re < ce && Z[re] - Z[rb] <= static_cast<float>(cell)) ++re;
         Eigen::Vector3f lo(X[rb], Y[rb], Z[rb]), hi = lo;
         for (std::uint32_t k = rb + 1; k < re; ++k) {
           lo = lo.cwiseMin(Eigen::Vector3f(X[k], Y[k], Z[k]));
           hi = hi.cwiseMax(Eigen::Vector3f(X[k], Y[k], Z[k]));
         }
-        grid.RangesNear(lo, hi, r_inner * kWiden, inner);
+        const double gather = std::min(options.radius, kGatherMargin * std::sqrt(static_cast<double>(expect2)));
+        const bool gather_all = gather >= options.radius;
+        grid.RangesNear(lo, hi, gather * kWiden, columns, ranges);
+        inner.Gather(X, Y, Z, ranges);
         bool have_outer = false;
         for (std::uint32_t k = rb; k < re; ++k) {
           const float px = X[k], py = Y[k], pz = Z[k];
-          const std::vector<ColumnGrid::Range>* ranges = &inner;
-          // Float distances (a plain loop the compiler vectorises) pick the candidates
-          // with a bound widened by a few float ulps; Open3D's double distance decides.
-          float limit = static_cast<float>(r_inner * r_inner * (1 + 1e-5));
+          const Candidates* cand = &inner;
+          // Float distances pick the candidates with a bound widened by a few float ulps;
+          // Open3D's double distance decides.
+          float limit = static_cast<float>(gather * gather * (1 + 1e-5));
           std::size_t kept = 0;
+          std::uint64_t sure_below = 0;
           for (int level = 0;; ++level) {
-            std::size_t total = 0;
-            for (const auto& r : *ranges) total += r.end - r.begin;
-            d2.resize(total);
-            sel.resize(total);
-            // Distances, and how many fall within a ladder of bounds up to `limit`: the
-            // smallest bound that holds max_nn points leaves few candidates to select from.
-            constexpr int kSteps = 4;
-            float bound[kSteps];
-            for (int b = 0; b < kSteps; ++b) {
-              const float f = 0.55f + 0.45f * static_cast<float>(b) / (kSteps - 1);
-              bound[b] = limit * f * f;
-            }
-            std::uint32_t within[kSteps] = {0, 0, 0, 0};
-            float* dd = d2.data();
-            for (const auto& r : *ranges) {
-              for (std::uint32_t j = r.begin; j < r.end; ++j) {
-                const float dx = X[j] - px, dy = Y[j] - py, dz = Z[j] - pz;
-                const float e = dx * dx + dy * dy + dz * dz;
-                *dd++ = e;
-                for (int b = 0; b < kSteps; ++b) within[b] += e <= bound[b];
-              }
+            d2.resize(cand->size + 8);
+            sel.resize(cand->size + 8);
+            // Distances, and how many fall within a ladder of bounds just around the last
+            // point's max_nn-th distance: the smallest bound holding max_nn points leaves few
+            // candidates beyond max_nn to drop. The last bound is the limit itself.
+            float bound[kLadderSteps];
+            constexpr float kAround[kLadderSteps - 1] = {0.90f * 0.90f, 0.96f * 0.96f, 1.02f * 1.02f, 1.08f * 1.08f, 1.16f * 1.16f};
+            for (int b = 0; b < kLadderSteps - 1; ++b) bound[b] = std::min(limit, expect2 * kAround[b]);
+            bound[kLadderSteps - 1] = limit;
+            std::uint32_t within[kLadderSteps];
+            if (avx2) {
+#ifdef VITRINE_CLOUD_X86
+              LadderDistancesAvx2(*cand, px, py, pz, bound, d2.data(), within);
+#endif
+            } else {
+              LadderDistancesScalar(*cand, px, py, pz, bound, d2.data(), within);
             }
             int step = 0;
-            while (step < kSteps - 1 && within[step] < max_nn) ++step;
-            if (level == 0 && within[kSteps - 1] < max_nn) {  // not enough close points: the full radius
+            while (step < kLadderSteps - 1 && within[step] < max_nn) ++step;
+            if (level == 0 && !gather_all && within[kLadderSteps - 1] < max_nn) {  // not enough close points
               if (!have_outer) {
-                grid.RangesNear(lo, hi, options.radius * kWiden, outer);
+                grid.RangesNear(lo, hi, options.radius * kWiden, outer_columns, ranges);
+                outer.Gather(X, Y, Z, ranges);
                 have_outer = true;
               }
-              ranges = &outer;
+              cand = &outer;
               limit = static_cast<float>(r2 * (1 + 1e-5));
               continue;
             }
             // bound[last] == limit; a smaller step already holding max_nn points (or the
             // last one) decides which candidates are selected from.
-            const float keep = bound[step];
-            dd = d2.data();
-            kept = 0;
-            for (const auto& r : *ranges) {  // branch-free compaction
-              for (std::uint32_t j = r.begin; j < r.end; ++j) {
-                sel[kept] = j;
-                kept += *dd++ <= keep;
-              }
+            if (avx2) {
+#ifdef VITRINE_CLOUD_X86
+              kept = SelectWithinAvx2(d2.data(), cand->size, bound[step], sel.data());
+#endif
+            } else {
+              kept = SelectWithinScalar(d2.data(), cand->size, bound[step], sel.data());
             }
+            if (step > 0) sure_below = static_cast<std::uint64_t>(std::bit_cast<std::uint32_t>(bound[step - 1])) << 32;
             break;
           }
-          near.clear();
+          // Keys below the ladder step under the chosen one are nearer than every other key
+          // and need no ordering; only the band between the two steps is selected from.
+          near.resize(kept);
+          band.resize(kept);
+          std::size_t n_near = 0, n_band = 0;
           for (std::size_t t = 0; t < kept; ++t) {
-            const std::uint32_t j = sel[t];
+            const std::uint32_t c = sel[t], j = cand->id[c];
             // Open3D's distance: double differences of the float coordinates, summed x, y, z;
             // it keeps the nearest max_nn with d^2 < r^2.
-            const double ex = static_cast<double>(X[j]) - px, ey = static_cast<double>(Y[j]) - py,
-                         ez = static_cast<double>(Z[j]) - pz;
+            const double ex = static_cast<double>(cand->x[c]) - px, ey = static_cast<double>(cand->y[c]) - py,
+                         ez = static_cast<double>(cand->z[c]) - pz;
             const double e2 = ex * ex + ey * ey + ez * ez;
-            if (e2 < r2) near.push_back((static_cast<std::uint64_t>(std::bit_cast<std::uint32_t>(static_cast<float>(e2))) << 32) | j);
+            const std::uint64_t key = (static_cast<std::uint64_t>(std::bit_cast<std::uint32_t>(static_cast<float>(e2))) << 32) | j;
+            const bool in = e2 < r2, sure = key < sure_below;
+            near[n_near] = key;
+            band[n_band] = key;
+            n_near += in && sure;
+            n_band += in && !sure;
           }
-          if (near.size() > max_nn) {
-            std::nth_element(near.begin(), near.begin() + static_cast<std::ptrdiff_t>(max_nn - 1), near.end());
-            near.resize(max_nn);
+          if (n_near >= max_nn) {
+            n_near = KeepNearest(near.data(), n_near, max_nn);
+          } else {
+            n_band = KeepNearest(band.data(), n_band, max_nn - n_near);
+            std::copy_n(band.begin(), n_band, near.begin() + static_cast<std::ptrdiff_t>(n_near));
+            n_near += n_band;
+          }
+          near.resize(n_near);
+          if (n_near == max_nn) {  // the max_nn-th distance, for the next point's bounds
+            std::uint64_t far = 0;
+            for (const std::uint64_t e : near) far = std::max(far, e);
+            expect2 = std::bit_cast<float>(static_cast<std::uint32_t>(far >> 32));
           }
           if (near.size() < 3) continue;  // Open3D: identity covariance, normal (0, 0, 1)
           // Covariance from raw moments in double, as Open3D's ComputeCovariance.

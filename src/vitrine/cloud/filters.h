@@ -45,6 +45,9 @@ struct NormalOptions {
   // camera centre); otherwise its sign is arbitrary, as in Open3D.
   std::optional<Eigen::Vector3f> orient_towards;
   int threads = 0;
+  // AVX2 neighbour kernels where the CPU has them (and VITRINE_NO_AVX2 is unset); the
+  // result is the same either way.
+  bool simd = true;
   void Check() const;
 };
 

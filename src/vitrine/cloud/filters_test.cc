@@ -173,6 +173,12 @@ TEST(Normals, MatchOpen3DAndOrientTowardsViewpoint) {
   }
   EXPECT_GT(floor_points, 50);
   EXPECT_GT(up, floor_points * 9 / 10);
+  // The scalar kernels pick the same neighbours as the AVX2 ones, on one thread or two.
+  opt.simd = false;
+  opt.threads = 1;
+  const auto scalar = EstimateNormals(cloud, opt);
+  ASSERT_EQ(scalar.size(), oriented.size());
+  for (std::size_t i = 0; i < scalar.size(); ++i) ASSERT_EQ(scalar[i], oriented[i]) << i;
 }
 
 }  // namespace
