@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "vitrine/core/error.h"
+#include "vitrine/core/parallel.h"
 
 namespace vitrine::cloud {
 namespace {
@@ -111,26 +112,51 @@ void DepthToCloudInto(const cv::Mat& depth_in, const cv::Mat& color, const Pinho
   const float inv_fx = static_cast<float>(1.0 / camera.fx), inv_fy = static_cast<float>(1.0 / camera.fy);
   const float cx = static_cast<float>(camera.cx), cy = static_cast<float>(camera.cy);
   const float zmin = static_cast<float>(options.min_depth), zmax = static_cast<float>(options.max_depth);
-  cloud.points.clear();
-  cloud.colors.clear();
   cloud.normals.clear();
-  const std::size_t capacity = static_cast<std::size_t>((depth.rows + options.stride - 1) / options.stride) *
-                               ((depth.cols + options.stride - 1) / options.stride);
-  cloud.points.reserve(capacity);
-  if (with_color) cloud.colors.reserve(capacity);
-  for (int v = 0; v < depth.rows; v += options.stride) {
-    const float* z_row = depth.ptr<float>(v);
-    const std::uint8_t* m_row = mask.empty() ? nullptr : mask.ptr<std::uint8_t>(v);
-    const float y_scale = (static_cast<float>(v) - cy) * inv_fy;
-    for (int u = 0; u < depth.cols; u += options.stride) {
-      const float z = z_row[u];
-      if (!(z >= zmin && z <= zmax) || z <= 0) continue;  // also rejects NaN
-      if (m_row && !m_row[u]) continue;
-      const Eigen::Vector3f p((static_cast<float>(u) - cx) * z * inv_fx, y_scale * z, z);
-      cloud.points.push_back(R * p + t);
-      if (with_color) cloud.colors.push_back(ColorAt(color, v, u));
+  // Two parallel passes over bands of rows: count each band's points, then write them at
+  // their offsets. The order is row by row whatever the thread count.
+  const int rows = (depth.rows + options.stride - 1) / options.stride;
+  constexpr int kBandRows = 16;
+  const int bands = (rows + kBandRows - 1) / kBandRows;
+  auto keep = [&](const float* z_row, const std::uint8_t* m_row, int u) {
+    const float z = z_row[u];
+    return z >= zmin && z <= zmax && z > 0 && !(m_row && !m_row[u]);  // also rejects NaN
+  };
+  std::vector<std::size_t> offset(bands + 1, 0);
+  ParallelFor(bands, 0, [&](int begin, int end) {
+    for (int b = begin; b < end; ++b) {
+      std::size_t n = 0;
+      for (int r = b * kBandRows; r < std::min(rows, (b + 1) * kBandRows); ++r) {
+        const int v = r * options.stride;
+        const float* z_row = depth.ptr<float>(v);
+        const std::uint8_t* m_row = mask.empty() ? nullptr : mask.ptr<std::uint8_t>(v);
+        for (int u = 0; u < depth.cols; u += options.stride) n += keep(z_row, m_row, u);
+      }
+      offset[b + 1] = n;
     }
-  }
+  }, 4);
+  for (int b = 0; b < bands; ++b) offset[b + 1] += offset[b];
+  cloud.points.resize(offset[bands]);
+  cloud.colors.resize(with_color ? offset[bands] : 0);
+  ParallelFor(bands, 0, [&](int begin, int end) {
+    for (int b = begin; b < end; ++b) {
+      std::size_t i = offset[b];
+      for (int r = b * kBandRows; r < std::min(rows, (b + 1) * kBandRows); ++r) {
+        const int v = r * options.stride;
+        const float* z_row = depth.ptr<float>(v);
+        const std::uint8_t* m_row = mask.empty() ? nullptr : mask.ptr<std::uint8_t>(v);
+        const float y_scale = (static_cast<float>(v) - cy) * inv_fy;
+        for (int u = 0; u < depth.cols; u += options.stride) {
+          if (!keep(z_row, m_row, u)) continue;
+          const float z = z_row[u];
+          const Eigen::Vector3f p((static_cast<float>(u) - cx) * z * inv_fx, y_scale * z, z);
+          cloud.points[i] = R * p + t;
+          if (with_color) cloud.colors[i] = ColorAt(color, v, u);
+          ++i;
+        }
+      }
+    }
+  }, 4);
 }
 
 PointCloud DisparityToCloud(const cv::Mat& disparity_in, const cv::Mat& color, const cv::Mat& Q_in,

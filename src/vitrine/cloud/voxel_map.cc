@@ -1,5 +1,6 @@
 #include "vitrine/cloud/voxel_map.h"
 
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -12,49 +13,128 @@
 namespace vitrine::cloud {
 namespace {
 
-struct Cell {
-  Eigen::Vector3f sum = Eigen::Vector3f::Zero();  // sum of positions (divided by `n`)
-  float n = 0;                                    // points summed (saturates, see Add)
-  std::array<float, 3> rgb{0, 0, 0};              // sum of colours
-  std::uint16_t hits = 0, misses = 0;  // frames that saw a point in / through the voxel
-  std::uint64_t key = 0;
-};
-
 // floor() for |x| < 2^31 without a libm call (no SSE4.1 rounding in the baseline build).
 inline int FloorInt(float x) {
   const int i = static_cast<int>(x);
   return i - (static_cast<float>(i) > x);
 }
 
-}  // namespace
+// Voxels are grouped in blocks of 4 x 4 x 4 that hold their voxels' data side by side:
+// a frame's points, in pixel order, need one hash lookup per run of neighbouring pixels,
+// and each point then updates its voxel in a block that is already in cache.
+constexpr int kBlockShift = 2;
+constexpr int kBlockEdge = 1 << kBlockShift;
+constexpr int kBlockMask = kBlockEdge - 1;
+constexpr int kBlockVoxelBits = 3 * kBlockShift;
+constexpr int kBlockVoxels = 1 << kBlockVoxelBits;
+static_assert(kBlockVoxels == 64, "one 64-bit occupancy mask per block");
 
-// Points of one Insert() call summed per voxel.
-struct Bin {
-  Eigen::Vector3f sum = Eigen::Vector3f::Zero();
-  float n = 0;
-  std::array<float, 3> rgb{0, 0, 0};
-  std::uint64_t key = 0;
+struct Voxel {  // 32 bytes: two per cache line
+  Eigen::Vector3f sum;         // sum of positions (divided by `n`)
+  float n;                     // points summed (saturates, see Insert)
+  std::array<float, 3> rgb;    // sum of colours
+  std::uint16_t hits, misses;  // frames that saw a point in / through the voxel
+};
+static_assert(sizeof(Voxel) == 32);
+
+struct Block {
+  std::uint64_t used = 0;      // bit per voxel in use
+  std::uint64_t hit_now = 0;   // bit per voxel that already has its hit of frame `frame`
+  std::uint32_t frame = 0;
+  Eigen::Vector3i origin;      // voxel coordinates of voxel 0
+  std::array<Voxel, kBlockVoxels> voxel;
 };
 
+inline int SlotOf(int x, int y, int z) {
+  return (x & kBlockMask) | ((y & kBlockMask) << kBlockShift) | ((z & kBlockMask) << (2 * kBlockShift));
+}
+
+// Blocks in fixed pages: growing never moves (copies) the blocks already there, and a
+// page's memory is only touched as its blocks fill.
+class BlockStore {
+ public:
+  static constexpr std::size_t kPage = 64;
+  Block& operator[](std::size_t i) { return pages_[i / kPage][i % kPage]; }
+  const Block& operator[](std::size_t i) const { return pages_[i / kPage][i % kPage]; }
+  std::size_t size() const { return size_; }
+  std::size_t MemoryBytes() const { return pages_.size() * kPage * sizeof(Block) + pages_.capacity() * sizeof(void*); }
+  Block& Append() {
+    if (size_ == pages_.size() * kPage) pages_.push_back(std::make_unique<Block[]>(kPage));
+    return (*this)[size_++];
+  }
+
+ private:
+  std::vector<std::unique_ptr<Block[]>> pages_;
+  std::size_t size_ = 0;
+};
+
+}  // namespace
+
 struct VoxelMap::Impl {
-  CellMap index{1024};
-  std::vector<Cell> cells;  // dense; removal swaps the last cell into the hole
-  // Scratch kept between calls (no per-frame allocation).
-  CellMap bin_index{4096};
-  std::vector<Bin> bins;  // the last Insert()'s points summed per voxel
-  std::vector<std::uint8_t> is_new;  // per bin: its voxel is not in the map yet
+  CellMap block_index{256};  // block key -> index into `blocks`
+  BlockStore blocks;
+  std::vector<std::uint32_t> free_blocks;  // emptied blocks, reused first
+  std::size_t voxels = 0;
+  std::uint32_t frame = 0;
 
-  void UpdateFromBins(const VoxelMapOptions& options);
-
-  void Remove(std::uint32_t id) {
-    index.Erase(cells[id].key);
-    const std::uint32_t last = static_cast<std::uint32_t>(cells.size() - 1);
-    if (id != last) {
-      cells[id] = cells[last];
-      index.Erase(cells[id].key);
-      index.FindOrInsert(cells[id].key, id);
+  // The id of the block holding voxel (x, y, z), created when missing.
+  std::uint32_t BlockFor(int x, int y, int z) {
+    const int bx = x >> kBlockShift, by = y >> kBlockShift, bz = z >> kBlockShift;
+    const std::uint32_t next = free_blocks.empty() ? static_cast<std::uint32_t>(blocks.size()) : free_blocks.back();
+    const std::uint32_t id = block_index.FindOrInsert(PackCell(bx, by, bz), next);
+    if (id == next) {
+      if (free_blocks.empty()) {
+        blocks.Append();
+      } else {
+        free_blocks.pop_back();
+      }
+      Block& b = blocks[id];
+      b.used = 0;
+      b.hit_now = 0;
+      b.frame = 0;
+      b.origin = {bx * kBlockEdge, by * kBlockEdge, bz * kBlockEdge};
     }
-    cells.pop_back();
+    return id;
+  }
+
+  void RemoveVoxel(std::uint32_t block_id, int slot) {
+    Block& b = blocks[block_id];
+    b.used &= ~(1ull << slot);
+    --voxels;
+    if (b.used == 0) {  // an empty block is dropped: memory follows the map
+      block_index.Erase(PackCell(b.origin.x() >> kBlockShift, b.origin.y() >> kBlockShift, b.origin.z() >> kBlockShift));
+      free_blocks.push_back(block_id);
+    }
+  }
+
+  // Calls fn(block_id, slot, voxel) for every voxel, in block order.
+  template <typename Fn>
+  void ForEachVoxel(Fn&& fn) {
+    for (std::uint32_t b = 0; b < blocks.size(); ++b) {
+      for (std::uint64_t m = blocks[b].used; m != 0; m &= m - 1) {
+        const int slot = std::countr_zero(m);
+        fn(b, slot, blocks[b].voxel[slot]);
+      }
+    }
+  }
+
+  // After a large removal (KeepWithin), the used blocks are packed densely again so that
+  // the memory of the dropped ones is given back.
+  void CompactBlocks() {
+    if (blocks.size() < 256 || free_blocks.size() * 2 < blocks.size()) return;
+    BlockStore kept;
+    CellMap index(blocks.size() - free_blocks.size());
+    for (std::uint32_t i = 0; i < blocks.size(); ++i) {
+      const Block& b = blocks[i];
+      if (b.used == 0) continue;
+      const auto id = static_cast<std::uint32_t>(kept.size());
+      kept.Append() = b;
+      index.FindOrInsert(PackCell(b.origin.x() >> kBlockShift, b.origin.y() >> kBlockShift, b.origin.z() >> kBlockShift), id);
+    }
+    blocks = std::move(kept);
+    block_index = std::move(index);
+    free_blocks.clear();
+    free_blocks.shrink_to_fit();
   }
 };
 
@@ -78,110 +158,81 @@ VoxelMap::~VoxelMap() = default;
 VoxelMap::VoxelMap(VoxelMap&&) noexcept = default;
 VoxelMap& VoxelMap::operator=(VoxelMap&&) noexcept = default;
 
-std::size_t VoxelMap::size() const { return impl_->cells.size(); }
-std::size_t VoxelMap::MemoryBytes() const { return impl_->cells.capacity() * sizeof(Cell) + impl_->index.MemoryBytes(); }
+std::size_t VoxelMap::size() const { return impl_->voxels; }
+std::size_t VoxelMap::MemoryBytes() const {
+  return impl_->blocks.MemoryBytes() + impl_->block_index.MemoryBytes() +
+         impl_->free_blocks.capacity() * sizeof(std::uint32_t);
+}
 
 void VoxelMap::Insert(const std::vector<Eigen::Vector3f>& points, const std::vector<Rgb>& colors) {
   if (!colors.empty() && colors.size() != points.size()) throw InputError("map insert", "colour count differs from point count");
   const float inv = static_cast<float>(1.0 / options_.voxel_size);
+  const float cap = static_cast<float>(options_.max_count);
+  const auto max_count = static_cast<std::uint16_t>(options_.max_count);
   Impl& im = *impl_;
-  // 1. Sum the points per voxel in a small frame-sized table: neighbouring pixels fall
-  // in the same voxel, so the big map is then touched once per voxel, not per point.
-  im.bin_index.Clear();
-  im.bins.clear();
-  std::uint64_t last_key = ~0ull;
-  std::uint32_t bin = 0;
-  for (std::size_t i = 0; i < points.size(); ++i) {
-    const Eigen::Vector3f s = points[i] * inv;
-    if (!(s.cwiseAbs().maxCoeff() < kMaxCellIndex - 1)) continue;  // non-finite or off the grid
-    const std::uint64_t key = PackCell(FloorInt(s.x()), FloorInt(s.y()), FloorInt(s.z()));
-    if (key != last_key) {
-      last_key = key;
-      bin = im.bin_index.FindOrInsert(key, static_cast<std::uint32_t>(im.bins.size()));
-      if (bin == im.bins.size()) im.bins.emplace_back().key = key;
-    }
-    Bin& b = im.bins[bin];
-    b.sum += points[i];
-    b.n += 1;
-    if (!colors.empty()) {
-      b.rgb[0] += colors[i].r;
-      b.rgb[1] += colors[i].g;
-      b.rgb[2] += colors[i].b;
-    }
-  }
-  // 2. One update per touched voxel; each counts one hit for this frame.
-  im.UpdateFromBins(options_);
-}
-
-void VoxelMap::InsertBinsOf(const VoxelMap& finer) {
-  // The finer map's last frame, already summed per (smaller) voxel: re-binning those
-  // sums costs a fraction of binning the points again. Bin centroids lie inside their
-  // voxels, which for voxel sizes that divide this map's lie in one voxel here.
-  const float inv = static_cast<float>(1.0 / options_.voxel_size);
-  Impl& im = *impl_;
-  im.bin_index.Clear();
-  im.bins.clear();
-  for (const Bin& f : finer.impl_->bins) {
-    const Eigen::Vector3f s = f.sum * (inv / f.n);
-    if (!(s.cwiseAbs().maxCoeff() < kMaxCellIndex - 1)) continue;
-    const std::uint64_t key = PackCell(FloorInt(s.x()), FloorInt(s.y()), FloorInt(s.z()));
-    const std::uint32_t bin = im.bin_index.FindOrInsert(key, static_cast<std::uint32_t>(im.bins.size()));
-    if (bin == im.bins.size()) im.bins.emplace_back().key = key;
-    Bin& b = im.bins[bin];
-    b.sum += f.sum;
-    b.n += f.n;
-    for (int k = 0; k < 3; ++k) b.rgb[k] += f.rgb[k];
-  }
-  im.UpdateFromBins(options_);
-}
-
-void VoxelMap::Impl::UpdateFromBins(const VoxelMapOptions& options) {
-  const float cap = static_cast<float>(options.max_count);
-  auto update = [&](Cell& c, const Bin& b) {
-    // Saturate: keep the mean, make room for the new evidence (at most `cap` points' worth).
-    const float room = std::max(cap - b.n, 0.0f);
-    if (c.n > room) {
-      const float k = room / c.n;
-      c.sum *= k;
-      for (auto& v : c.rgb) v *= k;
-      c.n = room;
-    }
-    const float take = b.n > cap ? cap / b.n : 1.0f;  // a bin alone above the cap: scaled down
-    c.sum += b.sum * take;
-    c.n += b.n * take;
-    for (int k = 0; k < 3; ++k) c.rgb[k] += b.rgb[k] * take;
-    if (c.hits < options.max_count) ++c.hits;
-  };
-  // 1. Voxels already in the map (most of them once a room has been seen): each bin has its
-  // own voxel, so the bins are updated in parallel with read-only lookups. The map's voxels
-  // are spread over megabytes: two prefetch stages, the index slot 16 bins ahead, then (its
-  // slot now cached) the voxel 8 bins ahead.
-  const int nb = static_cast<int>(bins.size());
-  is_new.assign(bins.size(), 0);
-  ParallelFor(nb, 0, [&](int begin, int end) {
-    for (int bi = begin; bi < end; ++bi) {
-      if (bi + 16 < end) index.Prefetch(bins[bi + 16].key);
-      if (bi + 8 < end) {
-        const std::uint32_t ahead = index.Find(bins[bi + 8].key);
-        if (ahead != CellMap::kNone) __builtin_prefetch(&cells[ahead], 1);
+  const std::uint32_t frame = ++im.frame;
+  // In chunks: first each point's block and slot are found (one hash lookup per run of
+  // points in one block) and its voxel is prefetched; then the voxels are updated. A frame
+  // touches megabytes of map, so the loads overlap instead of stalling one by one.
+  constexpr std::size_t kChunk = 1024;
+  constexpr std::uint32_t kSkip = ~0u;
+  std::uint32_t ref[kChunk];  // block id << 6 | slot, or kSkip
+  Eigen::Vector3i last_block(kMaxCellIndex, kMaxCellIndex, kMaxCellIndex);
+  std::uint32_t block_id = 0;
+  for (std::size_t c0 = 0; c0 < points.size(); c0 += kChunk) {
+    const std::size_t c1 = std::min(points.size(), c0 + kChunk);
+    for (std::size_t i = c0; i < c1; ++i) {
+      const Eigen::Vector3f s = points[i] * inv;
+      if (!(s.cwiseAbs().maxCoeff() < kMaxCellIndex - 1)) {  // non-finite or off the grid
+        ref[i - c0] = kSkip;
+        continue;
       }
-      const std::uint32_t id = index.Find(bins[bi].key);
-      if (id == CellMap::kNone) {
-        is_new[bi] = 1;
-      } else {
-        update(cells[id], bins[bi]);
+      const int x = FloorInt(s.x()), y = FloorInt(s.y()), z = FloorInt(s.z());
+      const Eigen::Vector3i bc(x >> kBlockShift, y >> kBlockShift, z >> kBlockShift);
+      if (bc != last_block) {
+        last_block = bc;
+        block_id = im.BlockFor(x, y, z);
+        __builtin_prefetch(&im.blocks[block_id].used, 1);
+      }
+      const int slot = SlotOf(x, y, z);
+      ref[i - c0] = block_id << kBlockVoxelBits | static_cast<std::uint32_t>(slot);
+      __builtin_prefetch(&im.blocks[block_id].voxel[slot], 1);
+    }
+    for (std::size_t i = c0; i < c1; ++i) {
+      if (ref[i - c0] == kSkip) continue;
+      Block& b = im.blocks[ref[i - c0] >> kBlockVoxelBits];
+      const int slot = static_cast<int>(ref[i - c0] & (kBlockVoxels - 1));
+      Voxel& v = b.voxel[slot];
+      const std::uint64_t bit = 1ull << slot;
+      if (!(b.used & bit)) {
+        b.used |= bit;
+        v = Voxel{Eigen::Vector3f::Zero(), 0, {0, 0, 0}, 0, 0};
+        ++im.voxels;
+      }
+      if (b.frame != frame) {
+        b.frame = frame;
+        b.hit_now = 0;
+      }
+      if (!(b.hit_now & bit)) {  // the voxel's first point of this frame
+        b.hit_now |= bit;
+        if (v.hits < max_count) ++v.hits;  // one hit per frame
+        // A running mean over at most `cap` points of earlier frames: old evidence fades, so
+        // the map can change. (Once per frame, not per point: no division on the point path.)
+        if (v.n > cap) {
+          const float k = cap / v.n;
+          v.sum *= k;
+          for (auto& c : v.rgb) c *= k;
+          v.n = cap;
+        }
+      }
+      v.sum += points[i];
+      v.n += 1;
+      if (!colors.empty()) {
+        v.rgb[0] += colors[i].r;
+        v.rgb[1] += colors[i].g;
+        v.rgb[2] += colors[i].b;
       }
     }
-  }, 4096);
-  // 2. New voxels, in bin order (deterministic ids for any thread count).
-  for (int bi = 0; bi < nb; ++bi) {
-    if (!is_new[bi]) continue;
-    const std::uint32_t id = index.FindOrInsert(bins[bi].key, static_cast<std::uint32_t>(cells.size()));
-    if (id == cells.size()) {
-      cells.emplace_back();
-      cells.back().key = bins[bi].key;
-    }
-    update(cells[id], bins[bi]);
   }
 }
 
@@ -240,30 +291,49 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
   const float cx = static_cast<float>((camera.cx + 0.5) / w), cy = static_cast<float>((camera.cy + 0.5) / w);
   const float margin = static_cast<float>(options_.free_margin);
   const float sigmas = static_cast<float>(options_.noise_sigmas);
-  const int n = static_cast<int>(im.cells.size());
-  std::vector<std::uint8_t> remove(n, 0);
-  ParallelFor(n, 0, [&](int begin, int end) {
-    for (int i = begin; i < end; ++i) {
-      Cell& c = im.cells[i];
-      const Eigen::Vector3f p = R * (c.sum * (1.0f / c.n)) + t;
-      if (!(p.z() > 0)) continue;
-      const float inv_z = 1.0f / p.z();
-      const float fu = fx * p.x() * inv_z + cx, fv = fy * p.y() * inv_z + cy;
-      if (!(fu >= 0 && fv >= 0 && fu < pw && fv < ph)) continue;
-      const float d = pooled.nearest.ptr<float>(static_cast<int>(fv))[static_cast<int>(fu)];
-      if (!(d > 0)) continue;  // no depth, or masked
-      const float zq = p.z() - 0.4f;
-      const float sigma = 0.0012f + 0.0019f * zq * zq;
-      if (d > p.z() + std::max(margin, sigmas * sigma)) {  // the camera sees past this voxel: free now
-        if (c.misses < options_.max_count) ++c.misses;
-        if (c.misses >= options_.min_misses && c.misses > options_.miss_ratio * c.hits) remove[i] = 1;
+  // Blocks wholly outside the view frustum are skipped without touching their voxels
+  // (most of a room map lies outside any one view). Side planes through the camera
+  // centre, inward unit normals: u >= 0, u < pw, v >= 0, v < ph.
+  const float W = static_cast<float>(pw), H = static_cast<float>(ph);
+  const std::array<Eigen::Vector3f, 4> planes = {Eigen::Vector3f(fx, 0, cx).normalized(), Eigen::Vector3f(-fx, 0, W - cx).normalized(),
+                                                 Eigen::Vector3f(0, fy, cy).normalized(), Eigen::Vector3f(0, -fy, H - cy).normalized()};
+  const float vs = static_cast<float>(options_.voxel_size);
+  const float block_radius = vs * kBlockEdge * 0.8661f;  // half the block's diagonal, rounded up
+  const int nb = static_cast<int>(im.blocks.size());
+  std::vector<std::uint64_t> remove(nb, 0);  // per block: voxels to remove
+  ParallelFor(nb, 0, [&](int begin, int end) {
+    for (int bi = begin; bi < end; ++bi) {
+      Block& b = im.blocks[bi];
+      if (b.used == 0) continue;
+      // Voxel centroids lie inside their voxels, so inside the block's bounding sphere.
+      const Eigen::Vector3f centre = R * ((b.origin.cast<float>() + Eigen::Vector3f::Constant(kBlockEdge * 0.5f)) * vs) + t;
+      if (centre.z() < -block_radius) continue;
+      bool outside = false;
+      for (const auto& n : planes) outside |= n.dot(centre) < -block_radius;
+      if (outside) continue;
+      for (std::uint64_t m = b.used; m != 0; m &= m - 1) {
+        const int slot = std::countr_zero(m);
+        Voxel& c = b.voxel[slot];
+        const Eigen::Vector3f p = R * (c.sum * (1.0f / c.n)) + t;
+        if (!(p.z() > 0)) continue;
+        const float inv_z = 1.0f / p.z();
+        const float fu = fx * p.x() * inv_z + cx, fv = fy * p.y() * inv_z + cy;
+        if (!(fu >= 0 && fv >= 0 && fu < pw && fv < ph)) continue;
+        const float d = pooled.nearest.ptr<float>(static_cast<int>(fv))[static_cast<int>(fu)];
+        if (!(d > 0)) continue;  // no depth, or masked
+        const float zq = p.z() - 0.4f;
+        const float sigma = 0.0012f + 0.0019f * zq * zq;
+        if (d > p.z() + std::max(margin, sigmas * sigma)) {  // the camera sees past this voxel: free now
+          if (c.misses < options_.max_count) ++c.misses;
+          if (c.misses >= options_.min_misses && c.misses > options_.miss_ratio * c.hits) remove[bi] |= 1ull << slot;
+        }
       }
     }
-  }, 4096);
+  }, 512);
   std::size_t removed = 0;
-  for (int i = n - 1; i >= 0; --i) {  // from the back: swapped-in cells were already checked
-    if (remove[i]) {
-      im.Remove(static_cast<std::uint32_t>(i));
+  for (int bi = 0; bi < nb; ++bi) {
+    for (std::uint64_t m = remove[bi]; m != 0; m &= m - 1) {
+      im.RemoveVoxel(static_cast<std::uint32_t>(bi), std::countr_zero(m));
       ++removed;
     }
   }
@@ -274,26 +344,25 @@ std::size_t VoxelMap::KeepWithin(const Eigen::Vector3f& centre, double radius) {
   Impl& im = *impl_;
   const float r2 = static_cast<float>(radius * radius);
   std::size_t removed = 0;
-  for (int i = static_cast<int>(im.cells.size()) - 1; i >= 0; --i) {
-    const Cell& c = im.cells[i];
-    if ((c.sum / c.n - centre).squaredNorm() > r2) {
-      im.Remove(static_cast<std::uint32_t>(i));
+  im.ForEachVoxel([&](std::uint32_t b, int slot, const Voxel& v) {
+    if ((v.sum / v.n - centre).squaredNorm() > r2) {
+      im.RemoveVoxel(b, slot);
       ++removed;
     }
-  }
-  if (im.cells.capacity() > 2 * im.cells.size() + 1024) im.cells.shrink_to_fit();
+  });
+  im.CompactBlocks();
   return removed;
 }
 
 PointCloud VoxelMap::ToPointCloud() const {
   PointCloud out;
-  for (const Cell& c : impl_->cells) {
-    if (c.hits < options_.min_hits) continue;
-    out.points.push_back(c.sum / c.n);
-    out.colors.push_back({static_cast<std::uint8_t>(std::lround(c.rgb[0] / c.n)),
-                          static_cast<std::uint8_t>(std::lround(c.rgb[1] / c.n)),
-                          static_cast<std::uint8_t>(std::lround(c.rgb[2] / c.n))});
-  }
+  impl_->ForEachVoxel([&](std::uint32_t, int, const Voxel& v) {
+    if (v.hits < options_.min_hits) return;
+    out.points.push_back(v.sum / v.n);
+    out.colors.push_back({static_cast<std::uint8_t>(std::lround(v.rgb[0] / v.n)),
+                          static_cast<std::uint8_t>(std::lround(v.rgb[1] / v.n)),
+                          static_cast<std::uint8_t>(std::lround(v.rgb[2] / v.n))});
+  });
   return out;
 }
 
@@ -344,10 +413,15 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
     stats_.removed_free += global_.CarveFreeSpace(pooled_, camera, world_from_camera);
     lap(sec.carve_global);
   }
-  local_.Insert(frame_points_.points, frame_points_.colors);
-  lap(sec.insert_local);
-  global_.InsertBinsOf(local_);
-  lap(sec.insert_global);
+  // The two maps are independent: each is updated by its own thread.
+  ParallelFor(2, 2, [&](int begin, int end) {
+    for (int k = begin; k < end; ++k) {
+      const auto start = Clock::now();
+      (k == 0 ? local_ : global_).Insert(frame_points_.points, frame_points_.colors);
+      (k == 0 ? sec.insert_local : sec.insert_global) += std::chrono::duration<double>(Clock::now() - start).count();
+    }
+  });
+  lap(sec.insert);
   ++stats_.frames;
   const Eigen::Isometry3d delta = keyframe_.inverse() * world_from_camera;
   const double angle = Eigen::AngleAxisd(delta.linear()).angle() * 180.0 / M_PI;

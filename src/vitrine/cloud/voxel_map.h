@@ -9,8 +9,8 @@
 // the voxel's pixel is clearly behind it, beyond the depth noise) collect misses and
 // are removed once misses outweigh hits and have been seen several times.
 //
-// Per frame, points are first summed per voxel of the frame, so each touched map
-// voxel is updated once, not once per point.
+// Voxels live in hashed 4x4x4 blocks: a frame's points, in pixel order, need one hash
+// lookup per run of neighbouring pixels, and each point then updates its voxel directly.
 #include <Eigen/Geometry>
 #include <memory>
 #include <opencv2/core.hpp>
@@ -54,9 +54,6 @@ class VoxelMap {
   // Adds world points (with optional colours, same count) seen in one frame: each
   // voxel they touch gains one hit.
   void Insert(const std::vector<Eigen::Vector3f>& points, const std::vector<Rgb>& colors);
-  // Inserts the points of `finer`'s last Insert() (as summed per voxel there); for a
-  // coarser map whose voxel size is a multiple of finer's, this equals inserting them.
-  void InsertBinsOf(const VoxelMap& finer);
   // Free-space test of every voxel against a depth frame (CV_32F metres): voxels
   // seen through collect a miss. Pixels where `mask` is 0 are ignored (a person in
   // front does not make voxels free). Returns the number of voxels removed.
@@ -96,9 +93,10 @@ struct LocalGlobalMapOptions {
 struct MapTimings {
   double backproject = 0;   // depth -> world points
   double carve_local = 0, carve_global = 0;    // free-space tests
-  double insert_local = 0, insert_global = 0;  // binning + map updates
+  double insert = 0;        // both maps' updates (wall time; they run side by side)
+  double insert_local = 0, insert_global = 0;  // each map's update alone (overlapping, not in total())
   double keyframe = 0;      // local-map cropping at new keyframes
-  double total() const { return backproject + carve_local + carve_global + insert_local + insert_global + keyframe; }
+  double total() const { return backproject + carve_local + carve_global + insert + keyframe; }
 };
 
 struct MapStats {

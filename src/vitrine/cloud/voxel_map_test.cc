@@ -36,6 +36,52 @@ std::size_t CountNear(const PointCloud& c, float z) {
   return n;
 }
 
+TEST(VoxelMap, CentroidsHitsPerFrameAndBoundedWeight) {
+  VoxelMapOptions opt;
+  opt.voxel_size = 0.1;
+  opt.min_hits = 2;
+  opt.max_count = 4;
+  VoxelMap map(opt);
+  // Three points of one voxel (and one of another, in a negative-coordinate block) in one
+  // frame: a single hit each, below min_hits.
+  map.Insert({{0.01f, 0.02f, 0.03f}, {0.03f, 0.02f, 0.01f}, {0.05f, 0.05f, 0.05f}, {-0.25f, -0.05f, -0.35f}},
+             {{30, 60, 90}, {30, 60, 90}, {60, 90, 120}, {1, 2, 3}});
+  EXPECT_EQ(map.size(), 2u);
+  EXPECT_TRUE(map.ToPointCloud().empty());
+  map.Insert({{0.01f, 0.01f, 0.01f}, {-0.25f, -0.05f, -0.35f}}, {{0, 0, 0}, {1, 2, 3}});
+  PointCloud c = map.ToPointCloud();
+  ASSERT_EQ(c.size(), 2u);
+  // Four points summed (the cap is applied to earlier frames only when a new frame starts).
+  const std::size_t first = c.points[0].x() > 0 ? 0 : 1;
+  EXPECT_NEAR(c.points[first].x(), 0.025f, 1e-6f);
+  EXPECT_NEAR(c.points[first].z(), 0.025f, 1e-6f);
+  EXPECT_EQ(c.colors[first], (Rgb{30, 53, 75}));
+  EXPECT_EQ(c.points[1 - first], Eigen::Vector3f(-0.25f, -0.05f, -0.35f));
+  // A voxel whose content moves follows it: earlier frames weigh at most max_count points.
+  for (int f = 0; f < 40; ++f) map.Insert({{0.09f, 0.09f, 0.09f}}, {});
+  c = map.ToPointCloud();
+  EXPECT_NEAR(c.points[first].x(), 0.09f, 1e-3f);
+}
+
+TEST(VoxelMap, KeepWithinGivesMemoryBack) {
+  VoxelMap map({.voxel_size = 0.01});
+  std::vector<Eigen::Vector3f> pts;
+  for (int i = 0; i < 400; ++i) {
+    for (int j = 0; j < 400; ++j) pts.emplace_back(i * 0.01f + 0.005f, j * 0.01f + 0.005f, 1.0f);
+  }
+  map.Insert(pts, {});
+  EXPECT_EQ(map.size(), pts.size());
+  const std::size_t before = map.MemoryBytes();
+  const std::size_t removed = map.KeepWithin({0.5f, 0.5f, 1.0f}, 0.5);
+  EXPECT_EQ(removed, pts.size() - map.size());
+  EXPECT_NEAR(static_cast<double>(map.size()), M_PI * 50 * 50, 300);
+  EXPECT_LT(map.MemoryBytes(), before / 4);
+  for (const auto& p : map.ToPointCloud().points) EXPECT_LE((p - Eigen::Vector3f(0.5f, 0.5f, 1.0f)).norm(), 0.5f);
+  // The map still works after its blocks were renumbered.
+  map.Insert(pts, {});
+  EXPECT_EQ(map.size(), pts.size());
+}
+
 TEST(LocalGlobalMap, MemoryIsFlatWhenTheSameRoomIsSeenAgain) {
   LocalGlobalMap map;
   const cv::Mat depth = Frame();
