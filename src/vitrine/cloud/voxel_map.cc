@@ -311,6 +311,27 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
       bool outside = false;
       for (const auto& n : planes) outside |= n.dot(centre) < -block_radius;
       if (outside) continue;
+      // No voxel of the block can be seen through when no depth in its footprint lies
+      // beyond its nearest point by the margin: true of every block on the observed
+      // surface, which is most of a static map.
+      const float zmin = centre.z() - block_radius;
+      if (zmin > 0.05f) {
+        const float zmax = centre.z() + block_radius;
+        const float ax = centre.x() - block_radius, bx = centre.x() + block_radius;
+        const float ay = centre.y() - block_radius, by = centre.y() + block_radius;
+        const int u0 = std::max(0, static_cast<int>(std::floor(fx * std::min(ax / zmin, ax / zmax) + cx)));
+        const int u1 = std::min(pw - 1, static_cast<int>(std::floor(fx * std::max(bx / zmin, bx / zmax) + cx)));
+        const int v0 = std::max(0, static_cast<int>(std::floor(fy * std::min(ay / zmin, ay / zmax) + cy)));
+        const int v1 = std::min(ph - 1, static_cast<int>(std::floor(fy * std::max(by / zmin, by / zmax) + cy)));
+        if ((u1 - u0 + 1) * (v1 - v0 + 1) <= 64) {
+          float far = 0;
+          for (int v = v0; v <= v1; ++v) {
+            const float* row = pooled.nearest.ptr<float>(v);
+            for (int u = u0; u <= u1; ++u) far = std::max(far, row[u]);
+          }
+          if (far <= zmin + margin) continue;
+        }
+      }
       for (std::uint64_t m = b.used; m != 0; m &= m - 1) {
         const int slot = std::countr_zero(m);
         Voxel& c = b.voxel[slot];
