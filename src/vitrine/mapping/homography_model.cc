@@ -18,6 +18,14 @@ namespace {
 class HomographyModel final : public MappingModel {
  public:
   explicit HomographyModel(const HomographyOptions& options) : options_(options) { options_.Check(); }
+  // An already known image -> floor homography (e.g. from a calibrated camera).
+  HomographyModel(const HomographyOptions& options, const Eigen::Matrix3d& image_to_floor) : HomographyModel(options) {
+    if (!image_to_floor.allFinite() || std::abs(image_to_floor.determinant()) < 1e-300) {
+      throw InputError("homography", "H is singular or not finite");
+    }
+    h_ = image_to_floor / image_to_floor.norm();
+    fitted_ = true;
+  }
   std::string Name() const override { return "homography"; }
   bool fitted() const override { return fitted_; }
 
@@ -80,6 +88,9 @@ class HomographyModel final : public MappingModel {
 }  // namespace
 
 std::unique_ptr<MappingModel> MakeHomographyModel(const HomographyOptions& options) { return std::make_unique<HomographyModel>(options); }
+std::unique_ptr<MappingModel> MakeHomographyModel(const HomographyOptions& options, const Eigen::Matrix3d& image_to_floor) {
+  return std::make_unique<HomographyModel>(options, image_to_floor);
+}
 
 }  // namespace vitrine::mapping::internal
 
@@ -96,18 +107,7 @@ std::unique_ptr<MappingModel> HomographyFromCamera(const PinholeCamera& camera, 
   image_from_floor = k * image_from_floor;
   if (std::abs(image_from_floor.determinant()) < 1e-12 * std::pow(image_from_floor.norm(), 3))
     throw InputError("camera", "the camera lies in the floor plane: no homography");
-  Eigen::Matrix3d h = image_from_floor.inverse();
-  h /= h.norm();
-  nlohmann::json j;
-  std::vector<double> v(9);
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) v[3 * r + c] = h(r, c);
-  j["H"] = v;
-  j["ransac_threshold"] = HomographyOptions{}.ransac_threshold;
-  j["inliers"] = 0;
-  auto model = internal::MakeHomographyModel({});
-  model->FromJson(j, "camera");
-  return model;
+  return internal::MakeHomographyModel({}, image_from_floor.inverse());
 }
 
 }  // namespace vitrine::mapping

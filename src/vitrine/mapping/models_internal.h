@@ -9,6 +9,8 @@ namespace vitrine::mapping::internal {
 std::unique_ptr<MappingModel> MakePolynomialModel(const PolynomialOptions& options);
 std::unique_ptr<MappingModel> MakeSvrModel(const SvrOptions& options, const std::string& name);
 std::unique_ptr<MappingModel> MakeHomographyModel(const HomographyOptions& options);
+// A fitted homography model from a known image -> floor matrix.
+std::unique_ptr<MappingModel> MakeHomographyModel(const HomographyOptions& options, const Eigen::Matrix3d& image_to_floor);
 
 // j[key] as T; throws InputError(what, ...) when missing or of the wrong type.
 template <typename T>
