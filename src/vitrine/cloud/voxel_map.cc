@@ -49,6 +49,30 @@ inline int SlotOf(int x, int y, int z) {
   return (x & kBlockMask) | ((y & kBlockMask) << kBlockShift) | ((z & kBlockMask) << (2 * kBlockShift));
 }
 
+// The bounding box of a block's used cells, in voxels from the block's origin: lo
+// inclusive, hi exclusive.
+struct CellBox {
+  Eigen::Vector3i lo, hi;
+};
+inline CellBox UsedCellBox(std::uint64_t used) {
+  static_assert(kBlockShift == 2);
+  unsigned zbits = 0, yx = 0;
+  for (int z = 0; z < 4; ++z) {
+    const auto slice = static_cast<unsigned>((used >> (16 * z)) & 0xFFFF);
+    zbits |= (slice != 0) << z;
+    yx |= slice;
+  }
+  unsigned ybits = 0, xbits = 0;
+  for (int y = 0; y < 4; ++y) {
+    const unsigned row = (yx >> (4 * y)) & 0xF;
+    ybits |= (row != 0) << y;
+    xbits |= row;
+  }
+  auto lo = [](unsigned bits) { return std::countr_zero(bits); };
+  auto hi = [](unsigned bits) { return 32 - std::countl_zero(bits); };
+  return {{lo(xbits), lo(ybits), lo(zbits)}, {hi(xbits), hi(ybits), hi(zbits)}};
+}
+
 // Blocks in fixed pages: growing never moves (copies) the blocks already there, and a
 // page's memory is only touched as its blocks fill.
 class BlockStore {
@@ -172,36 +196,59 @@ void VoxelMap::Insert(const std::vector<Eigen::Vector3f>& points, const std::vec
   Impl& im = *impl_;
   const std::uint32_t frame = ++im.frame;
   // In chunks: first each point's block and slot are found (one hash lookup per run of
-  // points in one block) and its voxel is prefetched; then the voxels are updated. A frame
-  // touches megabytes of map, so the loads overlap instead of stalling one by one.
+  // points in one block); then the voxels are updated, each prefetched a few dozen points
+  // ahead. A frame touches megabytes of map, so the loads overlap instead of stalling.
+  // Consecutive points of one voxel (neighbouring pixels) are summed before it is touched.
   constexpr std::size_t kChunk = 1024;
-  constexpr std::uint32_t kSkip = ~0u;
-  std::uint32_t ref[kChunk];  // block id << 6 | slot, or kSkip
+  Block* block_of[kChunk];  // nullptr: point skipped (blocks never move during an insert)
+  std::uint8_t slot_of[kChunk];
   Eigen::Vector3i last_block(kMaxCellIndex, kMaxCellIndex, kMaxCellIndex);
-  std::uint32_t block_id = 0;
+  Block* block = nullptr;
+  const bool with_color = !colors.empty();
   for (std::size_t c0 = 0; c0 < points.size(); c0 += kChunk) {
     const std::size_t c1 = std::min(points.size(), c0 + kChunk);
     for (std::size_t i = c0; i < c1; ++i) {
       const Eigen::Vector3f s = points[i] * inv;
       if (!(s.cwiseAbs().maxCoeff() < kMaxCellIndex - 1)) {  // non-finite or off the grid
-        ref[i - c0] = kSkip;
+        block_of[i - c0] = nullptr;
         continue;
       }
       const int x = FloorInt(s.x()), y = FloorInt(s.y()), z = FloorInt(s.z());
       const Eigen::Vector3i bc(x >> kBlockShift, y >> kBlockShift, z >> kBlockShift);
       if (bc != last_block) {
         last_block = bc;
-        block_id = im.BlockFor(x, y, z);
-        __builtin_prefetch(&im.blocks[block_id].used, 1);
+        block = &im.blocks[im.BlockFor(x, y, z)];
+        __builtin_prefetch(&block->used, 1);
       }
       const int slot = SlotOf(x, y, z);
-      ref[i - c0] = block_id << kBlockVoxelBits | static_cast<std::uint32_t>(slot);
-      __builtin_prefetch(&im.blocks[block_id].voxel[slot], 1);
+      block_of[i - c0] = block;
+      slot_of[i - c0] = static_cast<std::uint8_t>(slot);
+      __builtin_prefetch(&block->voxel[slot], 1);
     }
-    for (std::size_t i = c0; i < c1; ++i) {
-      if (ref[i - c0] == kSkip) continue;
-      Block& b = im.blocks[ref[i - c0] >> kBlockVoxelBits];
-      const int slot = static_cast<int>(ref[i - c0] & (kBlockVoxels - 1));
+    for (std::size_t i = c0; i < c1;) {
+      Block* const bp = block_of[i - c0];
+      if (bp == nullptr) {
+        ++i;
+        continue;
+      }
+      const int slot = slot_of[i - c0];
+      // The run of points in this voxel.
+      Eigen::Vector3f sum = points[i];
+      std::array<float, 3> rgb{0, 0, 0};
+      if (with_color) rgb = {static_cast<float>(colors[i].r), static_cast<float>(colors[i].g), static_cast<float>(colors[i].b)};
+      float count = 1;
+      std::size_t j = i + 1;
+      for (; j < c1 && block_of[j - c0] == bp && slot_of[j - c0] == slot; ++j) {
+        sum += points[j];
+        count += 1;
+        if (with_color) {
+          rgb[0] += colors[j].r;
+          rgb[1] += colors[j].g;
+          rgb[2] += colors[j].b;
+        }
+      }
+      i = j;
+      Block& b = *bp;
       Voxel& v = b.voxel[slot];
       const std::uint64_t bit = 1ull << slot;
       if (!(b.used & bit)) {
@@ -213,7 +260,7 @@ void VoxelMap::Insert(const std::vector<Eigen::Vector3f>& points, const std::vec
         b.frame = frame;
         b.hit_now = 0;
       }
-      if (!(b.hit_now & bit)) {  // the voxel's first point of this frame
+      if (!(b.hit_now & bit)) {  // the voxel's first points of this frame
         b.hit_now |= bit;
         if (v.hits < max_count) ++v.hits;  // one hit per frame
         // A running mean over at most `cap` points of earlier frames: old evidence fades, so
@@ -225,13 +272,9 @@ void VoxelMap::Insert(const std::vector<Eigen::Vector3f>& points, const std::vec
           v.n = cap;
         }
       }
-      v.sum += points[i];
-      v.n += 1;
-      if (!colors.empty()) {
-        v.rgb[0] += colors[i].r;
-        v.rgb[1] += colors[i].g;
-        v.rgb[2] += colors[i].b;
-      }
+      v.sum += sum;
+      v.n += count;
+      for (int k = 0; k < 3; ++k) v.rgb[k] += rgb[k];
     }
   }
 }
@@ -311,18 +354,31 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
       bool outside = false;
       for (const auto& n : planes) outside |= n.dot(centre) < -block_radius;
       if (outside) continue;
-      // No voxel of the block can be seen through when no depth in its footprint lies
-      // beyond its nearest point by the margin: true of every block on the observed
-      // surface, which is most of a static map.
-      const float zmin = centre.z() - block_radius;
+      // No voxel of the block can be seen through when no depth in the footprint of its
+      // used cells lies beyond their nearest point by the margin: true of every block on
+      // the observed surface, which is most of a static map. (Centroids lie in their
+      // cells; the box of the used cells projects inside its corners' bounding rectangle.)
+      const CellBox box = UsedCellBox(b.used);
+      const Eigen::Vector3f c0 = R * ((b.origin + box.lo).cast<float>() * vs) + t;
+      const Eigen::Vector3f ex = R.col(0) * (vs * static_cast<float>(box.hi.x() - box.lo.x())),
+                            ey = R.col(1) * (vs * static_cast<float>(box.hi.y() - box.lo.y())),
+                            ez = R.col(2) * (vs * static_cast<float>(box.hi.z() - box.lo.z()));
+      float zmin = std::numeric_limits<float>::infinity();
+      float umin = zmin, vmin = zmin, umax = -zmin, vmax = -zmin;
+      for (int k = 0; k < 8; ++k) {
+        const Eigen::Vector3f q = c0 + ((k & 1) ? ex : Eigen::Vector3f::Zero()) + ((k & 2) ? ey : Eigen::Vector3f::Zero()) +
+                                  ((k & 4) ? ez : Eigen::Vector3f::Zero());
+        zmin = std::min(zmin, q.z());
+        const float iz = 1.0f / q.z();
+        umin = std::min(umin, q.x() * iz), umax = std::max(umax, q.x() * iz);
+        vmin = std::min(vmin, q.y() * iz), vmax = std::max(vmax, q.y() * iz);
+      }
       if (zmin > 0.05f) {
-        const float zmax = centre.z() + block_radius;
-        const float ax = centre.x() - block_radius, bx = centre.x() + block_radius;
-        const float ay = centre.y() - block_radius, by = centre.y() + block_radius;
-        const int u0 = std::max(0, static_cast<int>(std::floor(fx * std::min(ax / zmin, ax / zmax) + cx)));
-        const int u1 = std::min(pw - 1, static_cast<int>(std::floor(fx * std::max(bx / zmin, bx / zmax) + cx)));
-        const int v0 = std::max(0, static_cast<int>(std::floor(fy * std::min(ay / zmin, ay / zmax) + cy)));
-        const int v1 = std::min(ph - 1, static_cast<int>(std::floor(fy * std::max(by / zmin, by / zmax) + cy)));
+        const int u0 = std::max(0, static_cast<int>(std::floor(fx * umin + cx)));
+        const int u1 = std::min(pw - 1, static_cast<int>(std::floor(fx * umax + cx)));
+        const int v0 = std::max(0, static_cast<int>(std::floor(fy * vmin + cy)));
+        const int v1 = std::min(ph - 1, static_cast<int>(std::floor(fy * vmax + cy)));
+        if (u0 > u1 || v0 > v1) continue;  // outside the image
         if ((u1 - u0 + 1) * (v1 - v0 + 1) <= 64) {
           float far = 0;
           for (int v = v0; v <= v1; ++v) {
