@@ -2,6 +2,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include <chrono>
 #include <memory>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -16,6 +17,7 @@
 #include "vitrine/cloud/measure.h"
 #include "vitrine/cloud/poisson.h"
 #include "vitrine/cloud/rgbd_frames.h"
+#include "vitrine/cloud/texture_atlas.h"
 #include "vitrine/cloud/tsdf.h"
 #include "vitrine/core/error.h"
 #include "vitrine/core/image_io.h"
@@ -54,6 +56,40 @@ void WriteMesh(const std::string& path, const cloud::TriangleMesh& mesh, bool as
   cloud::WriteMeshFile(path, mesh, o);
   spdlog::info("wrote {} ({} vertices, {} triangles{})", path, mesh.vertices.size(), mesh.triangles.size(),
                draco ? ", Draco" : "");
+}
+
+// Texture atlas of `mesh` from `views`, written as a textured .glb/.obj/.ply.
+void WriteTexturedMesh(const std::string& path, const cloud::TriangleMesh& mesh, const std::vector<cloud::TextureView>& views,
+                       const cloud::TextureAtlasOptions& options, bool ascii, bool draco) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const cloud::TexturedMesh textured = cloud::BuildTextureAtlas(mesh, views, options);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const auto& st = textured.stats;
+  spdlog::info("texture atlas {}x{} from {} view(s) in {:.2f} s: {} charts, {:.1f} % of the surface textured "
+               "({} triangles; {} from vertex colours), {:.3g} texels per pixel, {:.0f} % of the atlas used",
+               textured.atlas.cols, textured.atlas.rows, views.size(), seconds, st.charts, 100 * st.textured_fraction,
+               st.textured_triangles, st.fallback_triangles, st.texel_scale, 100 * st.atlas_fill);
+  cloud::MeshFileOptions o;
+  o.ascii = ascii;
+  o.glb.draco = draco;
+  cloud::WriteTexturedMeshFile(path, textured, o);
+  const bool glb = cloud::FormatFromExtension(path, {cloud::FileFormat::kGlb, cloud::FileFormat::kObj, cloud::FileFormat::kPly}) ==
+                   cloud::FileFormat::kGlb;
+  std::vector<std::uint32_t> first;
+  textured.MergedVertexIndex(&first);  // .obj/.ply store each position once, with UVs per corner
+  spdlog::info("wrote {} ({} vertices, {} triangles{}{})", path, glb ? textured.mesh.vertices.size() : first.size(),
+               textured.mesh.triangles.size(), draco ? ", Draco" : "",
+               glb ? ", atlas embedded" : ", atlas " + cloud::AtlasImagePath(path).string());
+}
+
+// Sharpness of a colour frame (variance of the Laplacian of its grey image): motion blur lowers it.
+double Sharpness(const cv::Mat& bgr) {
+  cv::Mat grey, lap;
+  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  cv::Laplacian(grey, lap, CV_32F);
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(lap, mean, stddev);
+  return stddev[0] * stddev[0];
 }
 
 Eigen::Vector3f ParseVector3(const std::string& text, const std::string& option) {
@@ -120,7 +156,9 @@ void RegisterCloudCommands(CLI::App& app) {
       std::string depth_dir, rgb_dir, disparity, left, calib, intrinsics, poses, mask, output = "cloud.ply", mesh;
       std::string mesh_method = "tsdf";
       double depth_scale = 5000.0, voxel = 0, normals_radius = 0;
-      bool ascii = false, draco = false;
+      bool ascii = false, draco = false, texture = false;
+      int texture_stride = 10, texture_max_views = 64;
+      cloud::TextureAtlasOptions atlas;
       cloud::BackprojectOptions backproject;
       cloud::RgbdFrameOptions frames;
       cloud::TsdfOptions tsdf;
@@ -143,7 +181,7 @@ void RegisterCloudCommands(CLI::App& app) {
     cmd->add_option("--voxel", args->voxel, "Voxel-grid downsampling of the result (m; 0 = off)");
     cmd->add_option("--normals", args->normals_radius, "Estimate normals within this radius (m; 0 = off), oriented to the cameras");
     cmd->add_option("-o,--output", args->output, "Output cloud (.ply, .pcd, or .glb points)")->capture_default_str();
-    cmd->add_option("--mesh", args->mesh, "Also write a mesh (.glb or .ply), made by --mesh-method");
+    cmd->add_option("--mesh", args->mesh, "Also write a mesh (.glb or .ply; .obj with --texture), made by --mesh-method");
     cmd->add_option("--mesh-method", args->mesh_method,
                     "tsdf: fuse the depth into a TSDF, marching cubes; poisson: Poisson surface of the final cloud "
                     "(normals from --normals, else estimated and oriented towards the cameras)")
@@ -152,6 +190,21 @@ void RegisterCloudCommands(CLI::App& app) {
     cmd->add_option("--tsdf-voxel", args->tsdf.voxel_size, "TSDF voxel size (m)")->capture_default_str();
     cmd->add_option("--tsdf-trunc", args->tsdf.truncation, "TSDF truncation distance (m)")->capture_default_str();
     AddPoissonOptions(cmd, args->poisson, "poisson-");
+    cmd->add_flag("--texture", args->texture,
+                  "Texture the --mesh from the colour frames (best view per surface patch) instead of vertex colours: "
+                  ".glb embeds the atlas, .obj (+ .mtl) and .ply write <stem>_texture.png beside");
+    cmd->add_option("--texture-stride", args->texture_stride,
+                    "One texture view per N depth frames: the sharpest colour frame (variance of the Laplacian) of each N")
+        ->capture_default_str();
+    cmd->add_option("--texture-max-views", args->texture_max_views,
+                    "At most this many texture views (the stride grows to fit; each view holds its colour and depth "
+                    "frame in memory)")
+        ->capture_default_str();
+    cmd->add_option("--texture-size", args->atlas.max_atlas_size, "Largest atlas side (texels); charts are scaled down to fit")
+        ->capture_default_str();
+    cmd->add_option("--texture-scale", args->atlas.texel_scale, "Atlas texels per frame pixel (before fitting)")
+        ->capture_default_str();
+    cmd->add_flag("--texture-pot", args->atlas.power_of_two, "Power-of-two atlas sides (for WebGL 1 viewers)");
     cmd->add_flag("--draco", args->draco, "Compress the .glb mesh with Draco (KHR_draco_mesh_compression)");
     cmd->add_flag("--ascii", args->ascii, "Write ASCII PLY / PCD instead of binary");
     cmd->callback([args] {
@@ -159,11 +212,21 @@ void RegisterCloudCommands(CLI::App& app) {
       cloud::PointCloud result;
       std::unique_ptr<cloud::TsdfVolume> volume;
       if (a.draco && a.mesh.empty()) throw OptionsError("--draco compresses the --mesh .glb: give --mesh");
-      // Check the file names before the (long) reconstruction.
+      if (a.texture && a.mesh.empty()) throw OptionsError("--texture textures the --mesh: give --mesh");
+      // Check the file names and options before the (long) reconstruction.
       if (!a.mesh.empty()) {
-        const auto format = cloud::FormatFromExtension(a.mesh, {cloud::FileFormat::kGlb, cloud::FileFormat::kPly});
+        const auto format = a.texture ? cloud::FormatFromExtension(a.mesh, {cloud::FileFormat::kGlb, cloud::FileFormat::kObj, cloud::FileFormat::kPly})
+                                      : cloud::FormatFromExtension(a.mesh, {cloud::FileFormat::kGlb, cloud::FileFormat::kPly});
         if (a.draco && format != cloud::FileFormat::kGlb) throw OptionsError("--draco needs a .glb --mesh");
       }
+      if (a.texture) {
+        a.atlas.Check();
+        if (a.texture_stride < 1) throw OptionsError("--texture-stride must be >= 1");
+        if (a.texture_max_views < 1) throw OptionsError("--texture-max-views must be >= 1");
+        if (!a.disparity.empty() && a.left.empty()) throw OptionsError("--texture with --disparity needs the --left image");
+        if (a.disparity.empty() && a.rgb_dir.empty()) throw OptionsError("--texture with --depth needs the --rgb frames");
+      }
+      std::vector<cloud::TextureView> views;
       cloud::FormatFromExtension(a.output, {cloud::FileFormat::kPly, cloud::FileFormat::kPcd, cloud::FileFormat::kGlb});
       if (!a.mesh.empty() && a.mesh_method == "poisson") a.poisson.Check();
       if (!a.mesh.empty() && a.mesh_method == "tsdf") {
@@ -189,9 +252,11 @@ void RegisterCloudCommands(CLI::App& app) {
           result = cloud::DepthToCloud(cloud::DisparityToDepth(disparity, cam.fx, calib.BaselineLength()), left, cam,
                                        a.backproject, mask);
         }
-        if (volume) {
-          volume->Integrate(cloud::DisparityToDepth(disparity, cam.fx, calib.BaselineLength()), AsBgr(left), cam,
-                            Eigen::Isometry3d::Identity(), mask);
+        if (volume || a.texture) {
+          const cv::Mat depth = cloud::DisparityToDepth(disparity, cam.fx, calib.BaselineLength());
+          if (volume) volume->Integrate(depth, AsBgr(left), cam, Eigen::Isometry3d::Identity(), mask);
+          // The one view the cloud was made from textures the mesh.
+          if (a.texture) views.push_back({AsBgr(left), depth, mask, cam, Eigen::Isometry3d::Identity()});
         }
       } else if (!a.depth_dir.empty()) {
         Trajectory trajectory;
@@ -199,7 +264,13 @@ void RegisterCloudCommands(CLI::App& app) {
         const auto frames = cloud::ListRgbdFrames(a.depth_dir, a.rgb_dir, a.poses.empty() ? nullptr : &trajectory, a.frames);
         Progress progress("back-projecting", frames.size());
         Eigen::Vector3d centre_sum = Eigen::Vector3d::Zero();
-        for (const auto& f : frames) {
+        // Texture views: the sharpest colour frame of each block of `stride` frames (bounded memory).
+        const std::size_t stride = std::max<std::size_t>(
+            a.texture_stride, (frames.size() + a.texture_max_views - 1) / static_cast<std::size_t>(a.texture_max_views));
+        std::optional<cloud::TextureView> block_best;
+        double block_sharpness = -1;
+        for (std::size_t fi = 0; fi < frames.size(); ++fi) {
+          const auto& f = frames[fi];
           const cv::Mat depth = cloud::ReadDepthFrame(f.depth, a.depth_scale);
           const cv::Mat color = f.color.empty() ? cv::Mat() : ReadImage(f.color, 1);
           if (!color.empty()) RequireSameSize(depth, color, f.color.string());
@@ -216,9 +287,25 @@ void RegisterCloudCommands(CLI::App& app) {
           centre_sum += pose.translation();
           result.Append(cloud::DepthToCloud(depth, color, cam, a.backproject, mask, pose));
           if (volume) volume->Integrate(depth, AsBgr(color), cam, pose, mask);
+          if (a.texture && !color.empty()) {
+            const double sharpness = Sharpness(AsBgr(color));
+            if (sharpness > block_sharpness) {
+              block_best = cloud::TextureView{AsBgr(color), depth, mask, cam, pose};
+              block_sharpness = sharpness;
+            }
+          }
+          if (a.texture && ((fi + 1) % stride == 0 || fi + 1 == frames.size()) && block_best) {
+            views.push_back(std::move(*block_best));
+            block_best.reset();
+            block_sharpness = -1;
+          }
           progress.Advance();
         }
         viewpoint = (centre_sum / static_cast<double>(frames.size())).cast<float>();
+        if (a.texture) {
+          if (views.empty()) throw InputError(a.rgb_dir, "no colour frame matches a depth frame: nothing to texture from");
+          spdlog::info("{} texture view(s): the sharpest colour frame of every {} frames", views.size(), stride);
+        }
       } else {
         throw OptionsError("give --depth DIR or --disparity FILE");
       }
@@ -231,11 +318,18 @@ void RegisterCloudCommands(CLI::App& app) {
         result.normals = cloud::EstimateNormals(result, no);
       }
       WriteCloud(a.output, result, a.ascii, viewpoint.cast<double>());
-      if (volume) WriteMesh(a.mesh, volume->ExtractMesh(), a.ascii, a.draco);
+      auto write_mesh = [&](const cloud::TriangleMesh& mesh) {
+        if (a.texture) {
+          WriteTexturedMesh(a.mesh, mesh, views, a.atlas, a.ascii, a.draco);
+        } else {
+          WriteMesh(a.mesh, mesh, a.ascii, a.draco);
+        }
+      };
+      if (volume) write_mesh(volume->ExtractMesh());
       if (!a.mesh.empty() && a.mesh_method == "poisson") {
         cloud::PoissonOptions po = a.poisson;
         po.sensor_position = viewpoint;  // the (mean) camera centre orients estimated normals
-        WriteMesh(a.mesh, RunPoisson(result, po), a.ascii, a.draco);
+        write_mesh(RunPoisson(result, po));
       }
     });
   }

@@ -5,8 +5,10 @@
 #include <algorithm>
 #include <cctype>
 
+#include "vitrine/cloud/obj_io.h"
 #include "vitrine/cloud/pcd_io.h"
 #include "vitrine/cloud/ply_io.h"
+#include "vitrine/cloud/texture_atlas.h"
 #include "vitrine/core/error.h"
 
 namespace vitrine::cloud {
@@ -17,6 +19,7 @@ const char* Name(FileFormat f) {
     case FileFormat::kPly: return ".ply";
     case FileFormat::kPcd: return ".pcd";
     case FileFormat::kGlb: return ".glb";
+    case FileFormat::kObj: return ".obj";
   }
   return "?";
 }
@@ -48,6 +51,7 @@ void WriteCloudFile(const fs::path& path, const PointCloud& cloud, const CloudFi
       break;
     }
     case FileFormat::kGlb: WriteGlb(path, cloud); break;
+    case FileFormat::kObj: break;  // not allowed above
   }
 }
 
@@ -63,6 +67,23 @@ void WriteMeshFile(const fs::path& path, const TriangleMesh& mesh, const MeshFil
     if (options.glb.draco) throw OptionsError(fmt::format("{}: Draco compression needs a .glb file", path.string()));
     WritePly(path, mesh, !options.ascii);
   }
+}
+
+void WriteTexturedMeshFile(const fs::path& path, const TexturedMesh& mesh, const MeshFileOptions& options) {
+  const FileFormat format = FormatFromExtension(path, {FileFormat::kGlb, FileFormat::kObj, FileFormat::kPly});
+  if (format != FileFormat::kGlb && options.glb.draco) {
+    throw OptionsError(fmt::format("{}: Draco compression needs a .glb file", path.string()));
+  }
+  switch (format) {
+    case FileFormat::kGlb: WriteGlb(path, mesh, options.glb); break;
+    case FileFormat::kObj: WriteObj(path, mesh); break;
+    default: WritePly(path, mesh, !options.ascii); break;
+  }
+}
+
+TexturedMesh ReadTexturedMeshFile(const fs::path& path) {
+  if (FormatFromExtension(path, {FileFormat::kPly, FileFormat::kGlb}) == FileFormat::kGlb) return ReadGlbMesh(path);
+  return ReadPlyTexturedMesh(path);
 }
 
 }  // namespace vitrine::cloud

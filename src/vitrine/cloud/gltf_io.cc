@@ -12,8 +12,10 @@
 #include <functional>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <optional>
 
+#include "vitrine/cloud/texture_atlas.h"
 #include "vitrine/core/error.h"
 
 namespace vitrine::cloud {
@@ -54,8 +56,29 @@ void WriteGlbContainer(const fs::path& path, const nlohmann::json& j, std::size_
   });
 }
 
+// TEXCOORD_0 and the PNG of a textured mesh.
+struct GlbTexture {
+  const std::vector<Eigen::Vector2f>* uvs = nullptr;
+  std::vector<std::uint8_t> png;
+};
+
+// One image (in bufferView `image_view`), sampler, texture and material, used by `primitive`.
+void AddTextureJson(nlohmann::json& j, nlohmann::json& primitive, int image_view) {
+  constexpr int kLinear = 9729, kLinearMipmapLinear = 9987, kClampToEdge = 33071;
+  j["images"] = nlohmann::json::array({{{"bufferView", image_view}, {"mimeType", "image/png"}}});
+  j["samplers"] = nlohmann::json::array(
+      {{{"magFilter", kLinear}, {"minFilter", kLinearMipmapLinear}, {"wrapS", kClampToEdge}, {"wrapT", kClampToEdge}}});
+  j["textures"] = nlohmann::json::array({{{"sampler", 0}, {"source", 0}}});
+  // A scan's colours are albedo with the light baked in: not metallic, fully rough.
+  j["materials"] = nlohmann::json::array(
+      {{{"name", "texture atlas"},
+        {"pbrMetallicRoughness", {{"baseColorTexture", {{"index", 0}}}, {"metallicFactor", 0.0}, {"roughnessFactor", 1.0}}}}});
+  primitive["material"] = 0;
+}
+
 void WriteGlbImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& pos, const std::vector<Eigen::Vector3f>& nrm,
-                  const std::vector<Rgb>& col, const std::vector<std::array<std::uint32_t, 3>>* tris) {
+                  const std::vector<Rgb>& col, const std::vector<std::array<std::uint32_t, 3>>* tris,
+                  const GlbTexture* tex = nullptr) {
   if (pos.empty()) throw InputError(path.string(), "nothing to export: no vertices");
   if (tris && tris->empty()) throw InputError(path.string(), "nothing to export: the mesh has no triangles");
   if (pos.size() > 0xFFFFFFFFull / 12) throw InputError(path.string(), "too many vertices for glTF");
@@ -68,7 +91,8 @@ void WriteGlbImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& pos,
   nlohmann::json views = nlohmann::json::array(), accessors = nlohmann::json::array(), attributes;
   std::size_t offset = 0;
   auto add_view = [&](std::size_t bytes, int target) {
-    views.push_back({{"buffer", 0}, {"byteOffset", offset}, {"byteLength", bytes}, {"target", target}});
+    views.push_back({{"buffer", 0}, {"byteOffset", offset}, {"byteLength", bytes}});
+    if (target) views.back()["target"] = target;  // none for images
     offset += Pad4(bytes);
     return static_cast<int>(views.size()) - 1;
   };
@@ -99,6 +123,11 @@ void WriteGlbImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& pos,
                          {"type", "VEC4"}});
     attributes["COLOR_0"] = accessors.size() - 1;
   }
+  if (tex) {
+    accessors.push_back({{"bufferView", add_view(n * 8, kArrayBuffer)}, {"componentType", kFloat}, {"count", n},
+                         {"type", "VEC2"}});
+    attributes["TEXCOORD_0"] = accessors.size() - 1;
+  }
   nlohmann::json primitive = {{"attributes", attributes}};
   if (tris) {
     std::uint32_t imin = 0xFFFFFFFFu, imax = 0;
@@ -120,6 +149,7 @@ void WriteGlbImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& pos,
   } else {
     primitive["mode"] = 0;  // POINTS
   }
+  if (tex) AddTextureJson(j, primitive, add_view(tex->png.size(), 0));
   j["meshes"] = nlohmann::json::array({{{"primitives", {primitive}}}});
   j["accessors"] = accessors;
   j["bufferViews"] = views;
@@ -155,10 +185,17 @@ void WriteGlbImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& pos,
         out.write(reinterpret_cast<const char*>(rgba.data()), static_cast<std::streamsize>(rgba.size()));
       }
     }
+    if (tex) {
+      static_assert(sizeof(Eigen::Vector2f) == 8, "UVs must be two packed floats");
+      out.write(reinterpret_cast<const char*>(tex->uvs->data()), static_cast<std::streamsize>(n * 8));
+    }
     if (tris) {
       out.write(reinterpret_cast<const char*>(tris->data()), static_cast<std::streamsize>(tris->size() * 12));
     }
-    pad(0);
+    if (tex) {
+      out.write(reinterpret_cast<const char*>(tex->png.data()), static_cast<std::streamsize>(tex->png.size()));
+      pad(tex->png.size());
+    }
   });
 }
 
@@ -177,7 +214,7 @@ std::uint32_t AddDracoAttribute(draco::Mesh& dm, draco::GeometryAttribute::Type 
   return pa->unique_id();
 }
 
-void WriteDracoGlb(const fs::path& path, const TriangleMesh& mesh, const GlbOptions& options) {
+void WriteDracoGlb(const fs::path& path, const TriangleMesh& mesh, const GlbOptions& options, const GlbTexture* tex = nullptr) {
   if (mesh.vertices.empty() || mesh.triangles.empty()) {
     throw InputError(path.string(), "nothing to export: the mesh has no triangles");
   }
@@ -189,7 +226,7 @@ void WriteDracoGlb(const fs::path& path, const TriangleMesh& mesh, const GlbOpti
   for (std::size_t i = 0; i < n; ++i) std::memcpy(&flat[i * 3], mesh.vertices[i].data(), 12);
   const std::uint32_t pos_id =
       AddDracoAttribute(dm, draco::GeometryAttribute::POSITION, 3, draco::DT_FLOAT32, false, flat.data(), n);
-  std::optional<std::uint32_t> nrm_id, col_id;
+  std::optional<std::uint32_t> nrm_id, col_id, uv_id;
   if (!mesh.normals.empty()) {
     // Draco's octahedral normal coding needs unit vectors (as the validator does): renormalise,
     // degenerate ones become +z.
@@ -201,7 +238,11 @@ void WriteDracoGlb(const fs::path& path, const TriangleMesh& mesh, const GlbOpti
     }
     nrm_id = AddDracoAttribute(dm, draco::GeometryAttribute::NORMAL, 3, draco::DT_FLOAT32, false, flat.data(), n);
   }
-  if (!mesh.colors.empty()) {
+  if (tex) {
+    uv_id = AddDracoAttribute(dm, draco::GeometryAttribute::TEX_COORD, 2, draco::DT_FLOAT32, false,
+                              reinterpret_cast<const float*>(tex->uvs->data()), n);
+  }
+  if (!mesh.colors.empty() && !tex) {
     static_assert(sizeof(Rgb) == 3, "Rgb must be three packed bytes");
     col_id = AddDracoAttribute(dm, draco::GeometryAttribute::COLOR, 3, draco::DT_UINT8, true,
                                reinterpret_cast<const std::uint8_t*>(mesh.colors.data()), n);
@@ -217,6 +258,7 @@ void WriteDracoGlb(const fs::path& path, const TriangleMesh& mesh, const GlbOpti
   draco::Encoder encoder;
   encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION, options.position_bits);
   encoder.SetAttributeQuantization(draco::GeometryAttribute::NORMAL, options.normal_bits);
+  encoder.SetAttributeQuantization(draco::GeometryAttribute::TEX_COORD, options.texcoord_bits);
   const int speed = 10 - options.compression_level;
   encoder.SetSpeedOptions(speed, speed);
   encoder.SetEncodingMethod(draco::MESH_EDGEBREAKER_ENCODING);
@@ -270,31 +312,255 @@ void WriteDracoGlb(const fs::path& path, const TriangleMesh& mesh, const GlbOpti
     attributes["COLOR_0"] = accessors.size() - 1;
     draco_attributes["COLOR_0"] = *col_id;
   }
+  if (uv_id) {
+    accessors.push_back({{"componentType", kFloat}, {"count", points}, {"type", "VEC2"}});
+    attributes["TEXCOORD_0"] = accessors.size() - 1;
+    draco_attributes["TEXCOORD_0"] = *uv_id;
+  }
   accessors.push_back({{"componentType", kUnsignedInt}, {"count", faces * 3}, {"type", "SCALAR"}});
   nlohmann::json primitive = {{"attributes", attributes},
                               {"indices", accessors.size() - 1},
                               {"mode", 4},
                               {"extensions",
                                {{"KHR_draco_mesh_compression", {{"bufferView", 0}, {"attributes", draco_attributes}}}}}};
+  nlohmann::json views = nlohmann::json::array({{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", encoded.size()}}});
+  std::size_t bin = Pad4(encoded.size());
+  if (tex) {
+    views.push_back({{"buffer", 0}, {"byteOffset", bin}, {"byteLength", tex->png.size()}});
+    AddTextureJson(j, primitive, 1);
+    bin += Pad4(tex->png.size());
+  }
   j["meshes"] = nlohmann::json::array({{{"primitives", {primitive}}}});
   j["accessors"] = accessors;
-  j["bufferViews"] = nlohmann::json::array({{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", encoded.size()}}});
-  const std::size_t bin = Pad4(encoded.size());
+  j["bufferViews"] = views;
   j["buffers"] = nlohmann::json::array({{{"byteLength", bin}}});
   WriteGlbContainer(path, j, bin, [&](std::ofstream& out) {
-    out.write(encoded.data(), static_cast<std::streamsize>(encoded.size()));
     const char zeros[4] = {0, 0, 0, 0};
-    out.write(zeros, static_cast<std::streamsize>(bin - encoded.size()));
+    out.write(encoded.data(), static_cast<std::streamsize>(encoded.size()));
+    out.write(zeros, static_cast<std::streamsize>(Pad4(encoded.size()) - encoded.size()));
+    if (tex) {
+      out.write(reinterpret_cast<const char*>(tex->png.data()), static_cast<std::streamsize>(tex->png.size()));
+      out.write(zeros, static_cast<std::streamsize>(Pad4(tex->png.size()) - tex->png.size()));
+    }
   });
 }
 
+// ---------------------------------------------------------------- reading
+
+struct GlbFile {
+  nlohmann::json j;
+  std::string_view bin;
+};
+
+GlbFile ParseGlbContainer(const std::string& data, const std::string& name) {
+  auto u32 = [&](std::size_t at) {
+    std::uint32_t v;
+    std::memcpy(&v, data.data() + at, 4);
+    return v;
+  };
+  if (data.size() < 20 || u32(0) != kMagic) throw InputError(name, "not a GLB file (no glTF magic)");
+  if (u32(4) != 2) throw InputError(name, "only glTF 2.0 GLB files are read");
+  const std::size_t json_len = u32(12);
+  if (u32(16) != kJsonChunk || 20 + json_len > data.size()) throw InputError(name, "malformed JSON chunk");
+  GlbFile f;
+  try {
+    f.j = nlohmann::json::parse(data.begin() + 20, data.begin() + 20 + static_cast<std::ptrdiff_t>(json_len));
+  } catch (const std::exception& e) {
+    throw InputError(name, fmt::format("JSON chunk does not parse: {}", e.what()));
+  }
+  const std::size_t bin_at = 20 + json_len;
+  if (bin_at + 8 <= data.size() && u32(bin_at + 4) == kBinChunk) {
+    const std::size_t len = u32(bin_at);
+    if (bin_at + 8 + len > data.size()) throw InputError(name, "BIN chunk runs past the end of the file (truncated?)");
+    f.bin = std::string_view(data.data() + bin_at + 8, len);
+  }
+  return f;
+}
+
+std::string_view ViewBytes(const GlbFile& f, std::size_t view, const std::string& name) {
+  const auto& v = f.j.at("bufferViews").at(view);
+  if (v.value("buffer", 0) != 0) throw InputError(name, "only the GLB's own buffer (0) is read");
+  const std::size_t off = v.value("byteOffset", std::size_t{0}), len = v.at("byteLength").get<std::size_t>();
+  if (off > f.bin.size() || len > f.bin.size() - off) throw InputError(name, fmt::format("bufferView {} lies beyond the BIN chunk", view));
+  return f.bin.substr(off, len);
+}
+
+// Accessor values as doubles (normalised integers mapped to [0, 1]); `components` receives the
+// number per element.
+std::vector<double> ReadAccessor(const GlbFile& f, std::size_t index, int* components, const std::string& name) {
+  const auto& a = f.j.at("accessors").at(index);
+  const std::string type = a.at("type").get<std::string>();
+  const int comps = type == "SCALAR" ? 1 : type == "VEC2" ? 2 : type == "VEC3" ? 3 : type == "VEC4" ? 4 : 0;
+  if (comps == 0) throw InputError(name, fmt::format("accessor {}: type {} is not read", index, type));
+  const int ctype = a.at("componentType").get<int>();
+  const int size = ctype == 5120 || ctype == 5121 ? 1 : ctype == 5122 || ctype == 5123 ? 2 : ctype == 5125 || ctype == 5126 ? 4 : 0;
+  if (size == 0) throw InputError(name, fmt::format("accessor {}: componentType {} is not valid", index, ctype));
+  if (!a.contains("bufferView") || a.contains("sparse")) throw InputError(name, fmt::format("accessor {}: sparse or empty accessors are not read", index));
+  const std::size_t view = a.at("bufferView").get<std::size_t>();
+  const std::string_view bytes = ViewBytes(f, view, name);
+  const std::size_t count = a.at("count").get<std::size_t>(), off = a.value("byteOffset", std::size_t{0});
+  const std::size_t elem = static_cast<std::size_t>(comps) * size;
+  const std::size_t stride = f.j["bufferViews"][view].value("byteStride", elem);
+  if (count > 0 && (off > bytes.size() || (count - 1) > (bytes.size() - off) / std::max<std::size_t>(stride, 1) ||
+                    off + (count - 1) * stride + elem > bytes.size())) {
+    throw InputError(name, fmt::format("accessor {} runs past its bufferView", index));
+  }
+  const bool normalized = a.value("normalized", false);
+  std::vector<double> out(count * comps);
+  for (std::size_t i = 0; i < count; ++i) {
+    const char* p = bytes.data() + off + i * stride;
+    for (int c = 0; c < comps; ++c, p += size) {
+      double v = 0;
+      switch (ctype) {
+        case 5120: { std::int8_t x; std::memcpy(&x, p, 1); v = normalized ? std::max(x / 127.0, -1.0) : x; break; }
+        case 5121: { std::uint8_t x; std::memcpy(&x, p, 1); v = normalized ? x / 255.0 : x; break; }
+        case 5122: { std::int16_t x; std::memcpy(&x, p, 2); v = normalized ? std::max(x / 32767.0, -1.0) : x; break; }
+        case 5123: { std::uint16_t x; std::memcpy(&x, p, 2); v = normalized ? x / 65535.0 : x; break; }
+        case 5125: { std::uint32_t x; std::memcpy(&x, p, 4); v = x; break; }
+        default: { float x; std::memcpy(&x, p, 4); v = x; break; }
+      }
+      out[i * comps + c] = v;
+    }
+  }
+  *components = comps;
+  return out;
+}
+
+std::uint8_t UnitToByte(double v) { return static_cast<std::uint8_t>(std::clamp(std::lround(v * 255.0), 0L, 255L)); }
+
+TexturedMesh ReadGlbImpl(const fs::path& path, const std::string& name) {
+  const std::string data = ReadFile(path);
+  const GlbFile f = ParseGlbContainer(data, name);
+  const auto& meshes = f.j.at("meshes");
+  if (meshes.empty() || meshes[0].at("primitives").size() != 1) {
+    throw InputError(name, "only files whose first mesh has exactly one primitive are read");
+  }
+  const auto& prim = meshes[0]["primitives"][0];
+  const int mode = prim.value("mode", 4);
+  if (mode != 4 && mode != 0) throw InputError(name, fmt::format("primitive mode {} is not read (triangles or points only)", mode));
+  const auto& attrs = prim.at("attributes");
+  TexturedMesh out;
+  TriangleMesh& m = out.mesh;
+  if (prim.contains("extensions") && prim["extensions"].contains("KHR_draco_mesh_compression")) {
+    const auto& ext = prim["extensions"]["KHR_draco_mesh_compression"];
+    const std::string_view bytes = ViewBytes(f, ext.at("bufferView").get<std::size_t>(), name);
+    draco::DecoderBuffer in;
+    in.Init(bytes.data(), bytes.size());
+    draco::Decoder decoder;
+    auto decoded = decoder.DecodeMeshFromBuffer(&in);
+    if (!decoded.ok()) throw InputError(name, fmt::format("Draco stream does not decode: {}", decoded.status().error_msg_string()));
+    const std::unique_ptr<draco::Mesh> dm = std::move(decoded).value();
+    const auto& ids = ext.at("attributes");
+    auto attribute = [&](const char* key) -> const draco::PointAttribute* {
+      return ids.contains(key) ? dm->GetAttributeByUniqueId(ids[key].get<std::uint32_t>()) : nullptr;
+    };
+    const draco::PointAttribute *pa = attribute("POSITION"), *na = attribute("NORMAL"), *ca = attribute("COLOR_0"),
+                                *ta = attribute("TEXCOORD_0");
+    if (!pa) throw InputError(name, "Draco stream has no POSITION");
+    const std::size_t n = dm->num_points();
+    for (draco::PointIndex i(0); i < dm->num_points(); ++i) {
+      float v[4] = {0, 0, 0, 0};
+      pa->ConvertValue<float>(pa->mapped_index(i), 3, v);
+      m.vertices.emplace_back(v[0], v[1], v[2]);
+      if (na) {
+        na->ConvertValue<float>(na->mapped_index(i), 3, v);
+        m.normals.emplace_back(v[0], v[1], v[2]);
+      }
+      if (ca) {
+        ca->ConvertValue<float>(ca->mapped_index(i), 3, v);  // normalised: 0..1
+        m.colors.push_back({UnitToByte(v[0]), UnitToByte(v[1]), UnitToByte(v[2])});
+      }
+      if (ta) {
+        ta->ConvertValue<float>(ta->mapped_index(i), 2, v);
+        out.uvs.emplace_back(v[0], v[1]);
+      }
+    }
+    for (draco::FaceIndex fi(0); fi < dm->num_faces(); ++fi) {
+      const auto& face = dm->face(fi);
+      m.triangles.push_back({face[0].value(), face[1].value(), face[2].value()});
+    }
+    if (m.vertices.size() != n) throw InputError(name, "Draco stream is inconsistent");
+  } else {
+    int comps = 0;
+    const std::vector<double> pos = ReadAccessor(f, attrs.at("POSITION").get<std::size_t>(), &comps, name);
+    if (comps != 3) throw InputError(name, "POSITION must be VEC3");
+    const std::size_t n = pos.size() / 3;
+    for (std::size_t i = 0; i < n; ++i) m.vertices.emplace_back(pos[3 * i], pos[3 * i + 1], pos[3 * i + 2]);
+    auto optional = [&](const char* key, int want_min, int want_max, std::vector<double>* values) {
+      if (!attrs.contains(key)) return 0;
+      const std::vector<double> v = ReadAccessor(f, attrs[key].get<std::size_t>(), &comps, name);
+      if (comps < want_min || comps > want_max || v.size() != n * comps) {
+        throw InputError(name, fmt::format("{} has the wrong type or count", key));
+      }
+      *values = v;
+      return comps;
+    };
+    std::vector<double> v;
+    if (optional("NORMAL", 3, 3, &v)) {
+      for (std::size_t i = 0; i < n; ++i) m.normals.emplace_back(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
+    }
+    if (const int c = optional("COLOR_0", 3, 4, &v)) {
+      for (std::size_t i = 0; i < n; ++i) m.colors.push_back({UnitToByte(v[c * i]), UnitToByte(v[c * i + 1]), UnitToByte(v[c * i + 2])});
+    }
+    if (optional("TEXCOORD_0", 2, 2, &v)) {
+      for (std::size_t i = 0; i < n; ++i) out.uvs.emplace_back(static_cast<float>(v[2 * i]), static_cast<float>(v[2 * i + 1]));
+    }
+    if (mode == 4) {
+      std::vector<double> idx;
+      if (prim.contains("indices")) {
+        idx = ReadAccessor(f, prim["indices"].get<std::size_t>(), &comps, name);
+        if (comps != 1) throw InputError(name, "indices must be SCALAR");
+      } else {
+        for (std::size_t i = 0; i < n; ++i) idx.push_back(static_cast<double>(i));
+      }
+      if (idx.size() % 3) throw InputError(name, "index count is not a multiple of 3");
+      for (std::size_t i = 0; i < idx.size(); i += 3) {
+        m.triangles.push_back({static_cast<std::uint32_t>(idx[i]), static_cast<std::uint32_t>(idx[i + 1]), static_cast<std::uint32_t>(idx[i + 2])});
+      }
+    }
+  }
+  m.Check(name);
+  // The base-colour image: embedded (bufferView) or a file beside the .glb.
+  if (prim.contains("material") && f.j.contains("materials")) {
+    const auto& mat = f.j["materials"].at(prim["material"].get<std::size_t>());
+    if (mat.contains("pbrMetallicRoughness") && mat["pbrMetallicRoughness"].contains("baseColorTexture")) {
+      const auto& info = mat["pbrMetallicRoughness"]["baseColorTexture"];
+      if (info.value("texCoord", 0) != 0) throw InputError(name, "only textures on TEXCOORD_0 are read");
+      const auto& image = f.j.at("images").at(f.j.at("textures").at(info.at("index").get<std::size_t>()).at("source").get<std::size_t>());
+      if (image.contains("bufferView")) {
+        const std::string_view bytes = ViewBytes(f, image["bufferView"].get<std::size_t>(), name);
+        const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
+        out.atlas = cv::imdecode(raw, cv::IMREAD_COLOR);
+        if (out.atlas.empty()) throw InputError(name, "the embedded texture image does not decode");
+      } else {
+        const std::string uri = image.at("uri").get<std::string>();
+        if (uri.rfind("data:", 0) == 0) throw InputError(name, "data: URI images are not read");
+        out.atlas = cv::imread((path.parent_path() / uri).string(), cv::IMREAD_COLOR);
+        if (out.atlas.empty()) throw InputError((path.parent_path() / uri).string(), "texture image missing or unreadable");
+      }
+    }
+  }
+  if (!out.uvs.empty() && out.uvs.size() != m.vertices.size()) throw InputError(name, "TEXCOORD_0 count differs from POSITION");
+  return out;
+}
+
 }  // namespace
+
+TexturedMesh ReadGlbMesh(const fs::path& path) {
+  const std::string name = path.string();
+  try {
+    return ReadGlbImpl(path, name);
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(name, fmt::format("malformed glTF JSON: {}", e.what()));
+  }
+}
 
 void GlbOptions::Check() const {
   ProblemList problems("glTF options");
   problems.Require(position_bits >= 1 && position_bits <= 30, "position_bits must be in [1, 30]");
   problems.Require(normal_bits >= 1 && normal_bits <= 30, "normal_bits must be in [1, 30]");
   problems.Require(compression_level >= 0 && compression_level <= 10, "compression_level must be in [0, 10]");
+  problems.Require(texcoord_bits >= 1 && texcoord_bits <= 30, "texcoord_bits must be in [1, 30]");
   problems.ThrowIfAny();
 }
 
@@ -318,6 +584,19 @@ void WriteGlb(const fs::path& path, const TriangleMesh& mesh, const GlbOptions& 
 void WriteGlb(const fs::path& path, const PointCloud& cloud) {
   cloud.Check(path.string());
   WriteGlbImpl(path, cloud.points, cloud.normals, cloud.colors, nullptr);
+}
+
+void WriteGlb(const fs::path& path, const TexturedMesh& mesh, const GlbOptions& options) {
+  options.Check();
+  mesh.Check(path.string());
+  GlbTexture tex;
+  tex.uvs = &mesh.uvs;
+  tex.png = EncodeAtlasPng(mesh.atlas);
+  if (options.draco) {
+    WriteDracoGlb(path, mesh.mesh, options, &tex);
+  } else {
+    WriteGlbImpl(path, mesh.mesh.vertices, mesh.mesh.normals, {}, &mesh.mesh.triangles, &tex);
+  }
 }
 
 }  // namespace vitrine::cloud

@@ -11,7 +11,9 @@
 #include <optional>
 #include <sstream>
 
+#include "vitrine/cloud/texture_atlas.h"
 #include "vitrine/core/error.h"
+#include "vitrine/core/image_io.h"
 
 namespace vitrine::cloud {
 namespace {
@@ -28,9 +30,11 @@ void FlushTo(std::ofstream& out, std::string& buf, const fs::path& path) {
   buf.clear();
 }
 
+// `texcoords` (optional): u, v of the three corners of each triangle, named by `texture_file`.
 void WritePlyImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& points, const std::vector<Rgb>& colors,
                   const std::vector<Eigen::Vector3f>& normals,
-                  const std::vector<std::array<std::uint32_t, 3>>* triangles, bool binary) {
+                  const std::vector<std::array<std::uint32_t, 3>>* triangles, bool binary,
+                  const std::vector<std::array<float, 6>>* texcoords = nullptr, const std::string& texture_file = {}) {
   const bool has_c = !colors.empty(), has_n = !normals.empty();
   if (triangles && points.size() > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max())) {
     throw InputError(path.string(), "too many vertices for PLY int indices");
@@ -42,6 +46,7 @@ void WritePlyImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& poin
     buf += "ply\n";
     buf += binary ? "format binary_little_endian 1.0\n" : "format ascii 1.0\n";
     buf += "comment written by vitrine\n";
+    if (texcoords) buf += fmt::format("comment TextureFile {}\n", texture_file);
     buf += fmt::format("element vertex {}\n", points.size());
     buf += "property float x\nproperty float y\nproperty float z\n";
     if (has_n) buf += "property float nx\nproperty float ny\nproperty float nz\n";
@@ -49,6 +54,7 @@ void WritePlyImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& poin
     if (triangles) {
       buf += fmt::format("element face {}\n", triangles->size());
       buf += "property list uchar int vertex_indices\n";
+      if (texcoords) buf += "property list uchar float texcoord\n";
     }
     buf += "end_header\n";
     for (std::size_t i = 0; i < points.size(); ++i) {
@@ -74,8 +80,18 @@ void WritePlyImpl(const fs::path& path, const std::vector<Eigen::Vector3f>& poin
                                        static_cast<std::int32_t>(t[2])};
           AppendRaw(buf, &three, 1);
           AppendRaw(buf, idx, 12);
+          if (texcoords) {
+            const std::uint8_t six = 6;
+            AppendRaw(buf, &six, 1);
+            AppendRaw(buf, (*texcoords)[i].data(), 24);
+          }
         } else {
-          fmt::format_to(std::back_inserter(buf), "3 {} {} {}\n", t[0], t[1], t[2]);
+          fmt::format_to(std::back_inserter(buf), "3 {} {} {}", t[0], t[1], t[2]);
+          if (texcoords) {
+            const auto& c = (*texcoords)[i];
+            fmt::format_to(std::back_inserter(buf), " 6 {} {} {} {} {} {}", c[0], c[1], c[2], c[3], c[4], c[5]);
+          }
+          buf += '\n';
         }
         if ((i + 1) % kChunk == 0) FlushTo(out, buf, path);
       }
@@ -183,6 +199,15 @@ class Reader {
   const std::string& name_;
 };
 
+// What a textured PLY adds: the texture file and u, v per triangle corner (in file convention).
+struct PlyTexture {
+  std::string file;
+  std::vector<std::array<float, 6>> texcoords;  // one per triangle (after fan triangulation)
+  bool has_texcoords = false;
+};
+
+TriangleMesh ParsePlyImpl(std::string_view content, const std::string& name, PlyTexture* tex);
+
 }  // namespace
 
 void WritePly(const fs::path& path, const PointCloud& cloud, bool binary) {
@@ -195,7 +220,11 @@ void WritePly(const fs::path& path, const TriangleMesh& mesh, bool binary) {
   WritePlyImpl(path, mesh.vertices, mesh.colors, mesh.normals, &mesh.triangles, binary);
 }
 
-TriangleMesh ParsePly(std::string_view content, const std::string& name) {
+TriangleMesh ParsePly(std::string_view content, const std::string& name) { return ParsePlyImpl(content, name, nullptr); }
+
+namespace {
+
+TriangleMesh ParsePlyImpl(std::string_view content, const std::string& name, PlyTexture* tex) {
   // --- header
   std::size_t pos = 0;
   auto next_line = [&]() -> std::optional<std::string_view> {
@@ -219,6 +248,16 @@ TriangleMesh ParsePly(std::string_view content, const std::string& name) {
     std::istringstream ls{std::string(*line)};
     std::string key;
     ls >> key;
+    if (key == "comment" && tex) {
+      std::string word, rest;
+      ls >> word;
+      if (word == "TextureFile") {
+        std::getline(ls, rest);
+        const auto first_char = rest.find_first_not_of(" \t");
+        tex->file = first_char == std::string::npos ? "" : rest.substr(first_char);
+      }
+      continue;
+    }
     if (key.empty() || key == "comment" || key == "obj_info") continue;
     if (key == "end_header") {
       ended = true;
@@ -336,16 +375,20 @@ TriangleMesh ParsePly(std::string_view content, const std::string& name) {
         }
       }
     } else if (e.name == "face") {
-      int iv = -1;
+      int iv = -1, itc = -1;
       for (int k = 0; k < static_cast<int>(e.properties.size()); ++k) {
         const auto& p = e.properties[k];
         if (p.is_list && (p.name == "vertex_indices" || p.name == "vertex_index")) iv = k;
+        if (p.is_list && p.name == "texcoord") itc = k;
       }
       if (iv < 0) throw InputError(name, "face element lacks a vertex_indices list");
       if (IsFloat(e.properties[iv].type)) throw InputError(name, "face indices must be integers");
+      if (tex && itc >= 0) tex->has_texcoords = true;
       mesh.triangles.reserve(std::min<std::uint64_t>(e.count, 1u << 26));
       std::vector<std::uint32_t> poly;
+      std::vector<float> tc;
       for (std::uint64_t i = 0; i < e.count; ++i) {
+        tc.clear();
         for (int k = 0; k < static_cast<int>(e.properties.size()); ++k) {
           const auto& p = e.properties[k];
           if (!p.is_list) {
@@ -354,7 +397,7 @@ TriangleMesh ParsePly(std::string_view content, const std::string& name) {
           }
           const double n = reader.Read(p.count_type);
           if (n < 0 || n > 1e6) reader.Fail(fmt::format("face {} has an invalid vertex count", i));
-          poly.clear();
+          if (k == iv) poly.clear();
           for (int j = 0; j < static_cast<int>(n); ++j) {
             const double v = reader.Read(p.type);
             if (k == iv) {
@@ -362,11 +405,20 @@ TriangleMesh ParsePly(std::string_view content, const std::string& name) {
                 reader.Fail(fmt::format("face {} uses vertex {} of {}", i, v, mesh.vertices.size()));
               }
               poly.push_back(static_cast<std::uint32_t>(v));
+            } else if (k == itc) {
+              tc.push_back(static_cast<float>(v));
             }
           }
-          if (k == iv) {
-            if (poly.size() < 3) reader.Fail(fmt::format("face {} has fewer than 3 vertices", i));
-            for (std::size_t j = 1; j + 1 < poly.size(); ++j) mesh.triangles.push_back({poly[0], poly[j], poly[j + 1]});
+        }
+        if (poly.size() < 3) reader.Fail(fmt::format("face {} has fewer than 3 vertices", i));
+        const bool with_tc = tex && itc >= 0;
+        if (with_tc && tc.size() != 2 * poly.size()) {
+          reader.Fail(fmt::format("face {} has {} texcoord values for {} vertices", i, tc.size(), poly.size()));
+        }
+        for (std::size_t j = 1; j + 1 < poly.size(); ++j) {
+          mesh.triangles.push_back({poly[0], poly[j], poly[j + 1]});
+          if (with_tc) {
+            tex->texcoords.push_back({tc[0], tc[1], tc[2 * j], tc[2 * j + 1], tc[2 * j + 2], tc[2 * j + 3]});
           }
         }
       }
@@ -388,6 +440,8 @@ TriangleMesh ParsePly(std::string_view content, const std::string& name) {
   return mesh;
 }
 
+}  // namespace
+
 TriangleMesh ReadPlyMesh(const fs::path& path) {
   const std::string content = ReadFile(path);
   return ParsePly(content, path.string());
@@ -395,6 +449,77 @@ TriangleMesh ReadPlyMesh(const fs::path& path) {
 
 PointCloud ReadPly(const fs::path& path) {
   return VerticesAsCloud(ReadPlyMesh(path));
+}
+
+void WritePly(const fs::path& path, const TexturedMesh& mesh, bool binary) {
+  mesh.Check(path.string());
+  std::vector<std::uint32_t> first;
+  const std::vector<std::uint32_t> merged = mesh.MergedVertexIndex(&first);
+  const TriangleMesh& m = mesh.mesh;
+  std::vector<Eigen::Vector3f> points(first.size()), normals(m.normals.empty() ? 0 : first.size());
+  std::vector<Rgb> colors(m.colors.empty() ? 0 : first.size());
+  for (std::size_t i = 0; i < first.size(); ++i) {
+    points[i] = m.vertices[first[i]];
+    if (!normals.empty()) normals[i] = m.normals[first[i]];
+    if (!colors.empty()) colors[i] = m.colors[first[i]];
+  }
+  std::vector<std::array<std::uint32_t, 3>> triangles(m.triangles.size());
+  std::vector<std::array<float, 6>> texcoords(m.triangles.size());
+  for (std::size_t t = 0; t < m.triangles.size(); ++t) {
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t v = m.triangles[t][k];
+      triangles[t][k] = merged[v];
+      texcoords[t][2 * k] = mesh.uvs[v].x();
+      texcoords[t][2 * k + 1] = 1.0f - mesh.uvs[v].y();  // glTF (v down) -> MeshLab (v up)
+    }
+  }
+  const fs::path image = AtlasImagePath(path);
+  WriteFileAtomically(image, [&] {
+    const std::vector<std::uint8_t> png = EncodeAtlasPng(mesh.atlas);
+    return std::string(png.begin(), png.end());
+  }());
+  WritePlyImpl(path, points, colors, normals, &triangles, binary, &texcoords, image.filename().string());
+}
+
+TexturedMesh ReadPlyTexturedMesh(const fs::path& path) {
+  const std::string content = ReadFile(path);
+  PlyTexture tex;
+  TriangleMesh mesh = ParsePlyImpl(content, path.string(), &tex);
+  TexturedMesh out;
+  if (!tex.has_texcoords || tex.file.empty()) {
+    out.mesh = std::move(mesh);
+    return out;
+  }
+  // One vertex per (file vertex, UV) pair, in order of first use.
+  TriangleMesh& m = out.mesh;
+  std::vector<int> head(mesh.vertices.size(), -1);
+  struct Node {
+    Eigen::Vector2f uv;
+    std::uint32_t vertex;
+    int next;
+  };
+  std::vector<Node> nodes;
+  m.triangles.resize(mesh.triangles.size());
+  for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t v = mesh.triangles[t][k];
+      const Eigen::Vector2f uv(tex.texcoords[t][2 * k], 1.0f - tex.texcoords[t][2 * k + 1]);
+      int node = head[v];
+      while (node >= 0 && nodes[node].uv != uv) node = nodes[node].next;
+      if (node < 0) {
+        nodes.push_back({uv, static_cast<std::uint32_t>(m.vertices.size()), head[v]});
+        node = head[v] = static_cast<int>(nodes.size()) - 1;
+        m.vertices.push_back(mesh.vertices[v]);
+        if (!mesh.normals.empty()) m.normals.push_back(mesh.normals[v]);
+        if (!mesh.colors.empty()) m.colors.push_back(mesh.colors[v]);
+        out.uvs.push_back(uv);
+        out.source_vertices.push_back(v);
+      }
+      m.triangles[t][k] = nodes[node].vertex;
+    }
+  }
+  out.atlas = ReadImage(path.parent_path() / tex.file, 1 /* cv::IMREAD_COLOR */);
+  return out;
 }
 
 }  // namespace vitrine::cloud

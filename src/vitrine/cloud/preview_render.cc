@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "vitrine/cloud/texture_atlas.h"
 #include "vitrine/core/error.h"
 
 namespace vitrine::cloud {
@@ -98,18 +99,21 @@ cv::Mat RenderPoints(const PointCloud& cloud, const PinholeCamera& c, const Eige
   return img;
 }
 
-cv::Mat RenderMesh(const TriangleMesh& mesh, const PinholeCamera& c, const Eigen::Isometry3d& world_from_camera, const PreviewOptions& o) {
-  o.Check();
-  c.Check("preview camera");
-  if (mesh.empty()) throw InputError("mesh", "no triangles: nothing to render");
-  mesh.Check();
+namespace {
+
+// Rasterises the triangles with a z-buffer; `color(t, w)` gives the RGB (0..1) of triangle t
+// at perspective-correct barycentric weights w.
+template <typename ColorFn>
+cv::Mat Rasterise(const TriangleMesh& mesh, const PinholeCamera& c, const Eigen::Isometry3d& world_from_camera, const PreviewOptions& o,
+                  cv::Mat* depth_out, ColorFn&& color) {
   const Eigen::Isometry3f cw = world_from_camera.inverse().cast<float>();
   std::vector<Eigen::Vector3f> cam(mesh.vertices.size());
   for (std::size_t i = 0; i < cam.size(); ++i) cam[i] = cw * mesh.vertices[i];
   cv::Mat img = Background(c, o);
   cv::Mat depth(c.height, c.width, CV_32F, cv::Scalar(std::numeric_limits<float>::infinity()));
   const float fx = static_cast<float>(c.fx), fy = static_cast<float>(c.fy), cx = static_cast<float>(c.cx), cy = static_cast<float>(c.cy);
-  for (const auto& t : mesh.triangles) {
+  for (std::size_t ti = 0; ti < mesh.triangles.size(); ++ti) {
+    const auto& t = mesh.triangles[ti];
     const Eigen::Vector3f& a = cam[t[0]];
     const Eigen::Vector3f& b = cam[t[1]];
     const Eigen::Vector3f& d = cam[t[2]];
@@ -124,7 +128,6 @@ cv::Mat RenderMesh(const TriangleMesh& mesh, const PinholeCamera& c, const Eigen
               y1 = std::min(c.height - 1, static_cast<int>(std::ceil(std::max({pa.y(), pb.y(), pd.y()}))));
     if (x0 > x1 || y0 > y1) continue;
     const Eigen::Vector3f face_n = (b - a).cross(d - a);
-    const Eigen::Vector3f ca = ColorOf(mesh.colors, t[0], o), cb = ColorOf(mesh.colors, t[1], o), cd = ColorOf(mesh.colors, t[2], o);
     const float shade = o.shade ? Shading(face_n, (a + b + d) / 3.0f) : 1.0f;
     for (int y = y0; y <= y1; ++y) {
       float* drow = depth.ptr<float>(y);
@@ -141,12 +144,40 @@ cv::Mat RenderMesh(const TriangleMesh& mesh, const PinholeCamera& c, const Eigen
         const float z = 1.0f / inv_z;
         if (z >= drow[x]) continue;
         drow[x] = z;
-        const Eigen::Vector3f col = (w0 / a.z() * ca + w1 / b.z() * cb + w2 / d.z() * cd) * z * shade;
-        irow[x] = ToBgr(col);
+        const Eigen::Vector3f w(w0 / a.z() * z, w1 / b.z() * z, w2 / d.z() * z);
+        irow[x] = ToBgr(color(ti, w) * shade);
       }
     }
   }
+  if (depth_out) *depth_out = depth;
   return img;
+}
+
+}  // namespace
+
+cv::Mat RenderMesh(const TriangleMesh& mesh, const PinholeCamera& c, const Eigen::Isometry3d& world_from_camera, const PreviewOptions& o,
+                   cv::Mat* depth) {
+  o.Check();
+  c.Check("preview camera");
+  if (mesh.empty()) throw InputError("mesh", "no triangles: nothing to render");
+  mesh.Check();
+  return Rasterise(mesh, c, world_from_camera, o, depth, [&](std::size_t ti, const Eigen::Vector3f& w) {
+    const auto& t = mesh.triangles[ti];
+    return Eigen::Vector3f(w.x() * ColorOf(mesh.colors, t[0], o) + w.y() * ColorOf(mesh.colors, t[1], o) +
+                           w.z() * ColorOf(mesh.colors, t[2], o));
+  });
+}
+
+cv::Mat RenderTexturedMesh(const TexturedMesh& tm, const PinholeCamera& c, const Eigen::Isometry3d& world_from_camera,
+                           const PreviewOptions& o, cv::Mat* depth) {
+  o.Check();
+  c.Check("preview camera");
+  tm.Check("textured mesh");
+  return Rasterise(tm.mesh, c, world_from_camera, o, depth, [&](std::size_t ti, const Eigen::Vector3f& w) {
+    const auto& t = tm.mesh.triangles[ti];
+    const Eigen::Vector2f uv = w.x() * tm.uvs[t[0]] + w.y() * tm.uvs[t[1]] + w.z() * tm.uvs[t[2]];
+    return Eigen::Vector3f(SampleTexture(tm.atlas, uv) / 255.0f);
+  });
 }
 
 }  // namespace vitrine::cloud

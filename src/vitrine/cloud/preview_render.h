@@ -1,7 +1,8 @@
 #pragma once
 // Pictures of reconstructions without a GPU or a window: z-buffered point splats
-// and a triangle rasteriser with vertex colours and head-light shading, seen from
-// a pinhole camera. For README figures, command previews and regression images.
+// and a triangle rasteriser with vertex colours or a texture atlas (bilinear,
+// perspective-correct) and head-light shading, seen from a pinhole camera. For README
+// figures, command previews, regression images and re-projection checks.
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 
@@ -9,6 +10,8 @@
 #include "vitrine/core/camera.h"
 
 namespace vitrine::cloud {
+
+struct TexturedMesh;
 
 struct PreviewOptions {
   int point_radius = 1;           // splat half-size in pixels (0: single pixel)
@@ -25,7 +28,13 @@ Eigen::Isometry3d OrbitView(const Bounds& bounds, const PinholeCamera& camera, d
                             const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ());
 
 // Throws InputError for an empty cloud/mesh. world_from_camera uses OpenCV axes.
+// `depth` (optional) receives the z-buffer (CV_32F, z along the optical axis, +inf where
+// nothing was drawn).
 cv::Mat RenderPoints(const PointCloud& cloud, const PinholeCamera& camera, const Eigen::Isometry3d& world_from_camera, const PreviewOptions& options = {});
-cv::Mat RenderMesh(const TriangleMesh& mesh, const PinholeCamera& camera, const Eigen::Isometry3d& world_from_camera, const PreviewOptions& options = {});
+cv::Mat RenderMesh(const TriangleMesh& mesh, const PinholeCamera& camera, const Eigen::Isometry3d& world_from_camera, const PreviewOptions& options = {},
+                   cv::Mat* depth = nullptr);
+// The mesh coloured from its atlas (texture_atlas.h); throws InputError unless mesh.Check() passes.
+cv::Mat RenderTexturedMesh(const TexturedMesh& mesh, const PinholeCamera& camera, const Eigen::Isometry3d& world_from_camera,
+                           const PreviewOptions& options = {}, cv::Mat* depth = nullptr);
 
 }  // namespace vitrine::cloud
