@@ -13,3 +13,5 @@ if(TARGET vitrine_cloud_test)
   # The glTF test runs the Khronos validator installed in tools/gltf-validator (npm).
   target_compile_definitions(vitrine_cloud_test PRIVATE VITRINE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 endif()
+# The normal search is one hot loop nest: -O3 (unrolling, vectorising), sqrt without errno.
+set_source_files_properties(normals.cc PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno")

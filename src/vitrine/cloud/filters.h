@@ -6,6 +6,7 @@
 #include <optional>
 #include <vector>
 
+#include "vitrine/cloud/normals.h"  // EstimateNormals, declared beside its own file
 #include "vitrine/cloud/point_cloud.h"
 
 namespace vitrine::cloud {
@@ -38,21 +39,5 @@ std::vector<std::uint32_t> RadiusOutlierInliers(const PointCloud& cloud, const R
 // The kept points themselves (with their attributes).
 PointCloud RemoveRadiusOutliers(const PointCloud& cloud, const RadiusOutlierOptions& options);
 
-struct NormalOptions {
-  double radius = 0.05;  // neighbourhood: the `max_neighbours` nearest points within `radius`
-  int max_neighbours = 30;  // (Open3D's KDTreeSearchParamHybrid(radius, max_nn))
-  // When set, each normal is flipped to point towards this position (e.g. the
-  // camera centre); otherwise its sign is arbitrary, as in Open3D.
-  std::optional<Eigen::Vector3f> orient_towards;
-  int threads = 0;
-  // AVX2 neighbour kernels where the CPU has them (and VITRINE_NO_AVX2 is unset); the
-  // result is the same either way.
-  bool simd = true;
-  void Check() const;
-};
-
-// Unit normals from the smallest eigenvector of each neighbourhood's covariance
-// (Open3D's PointCloud::EstimateNormals); fewer than 3 neighbours gives (0, 0, 1).
-std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const NormalOptions& options);
 
 }  // namespace vitrine::cloud
