@@ -21,6 +21,7 @@
 #include "vitrine/eval/stereo_metrics.h"
 #include "vitrine/stereo/opencv_matchers.h"
 #include "vitrine/stereo/s_elas.h"
+#include "vitrine/cloud/texture_atlas.h"
 #include "vitrine/cloud/tsdf.h"
 #include "vitrine/survey/analysis.h"
 #include "vitrine/survey/charts.h"
@@ -129,15 +130,19 @@ void RunDemo(const DemoArgs& args) {
   tsdf_options.truncation = 0.08;
   cloud::TsdfVolume tsdf(tsdf_options);
   t0 = std::chrono::steady_clock::now();
+  std::vector<cloud::TextureView> texture_views;  // every 6th frame textures the mesh
   for (int i = 0; i < static_cast<int>(trajectory.size()); ++i) {
     const synth::SequenceFrame frame = synth::RenderSequenceFrame(scene, seq, trajectory[i], i);
     cv::Mat keep;
     if (!frame.mask.empty()) keep = frame.mask == 0;
     tsdf.Integrate(frame.depth, frame.rgb, seq_camera, frame.world_from_camera, keep);
+    if (i % 6 == 0) texture_views.push_back({frame.rgb, frame.depth, keep, seq_camera, frame.world_from_camera});
   }
   cloud::TriangleMesh mesh = tsdf.ExtractMesh();
   cloud::WriteGlb(out / "room_mesh.glb", mesh);
   cloud::WritePly(out / "room_mesh.ply", mesh, /*binary=*/true);
+  const cloud::TexturedMesh textured = cloud::BuildTextureAtlas(mesh, texture_views);
+  cloud::WriteGlb(out / "room_textured.glb", textured);
   WriteTumTrajectory(out / "room_trajectory.txt", trajectory);
   const double fuse_ms = Ms(t0);
   progress.Advance();
@@ -167,6 +172,8 @@ void RunDemo(const DemoArgs& args) {
   std::printf("  cloud.ply / cloud.glb  coloured point cloud, %zu points after a 1 cm voxel filter (%zu raw)\n",
               points.size(), raw.size());
   std::printf("  room_mesh.glb / .ply   TSDF mesh with vertex colours (open the .glb in three.js or Blender); room_trajectory.txt (TUM)\n");
+  std::printf("  room_textured.glb      the same mesh textured from %zu of the frames (atlas %dx%d, %.0f %% of the surface)\n",
+              texture_views.size(), textured.atlas.cols, textured.atlas.rows, 100 * textured.stats.textured_fraction);
   std::printf("  survey/                MOS / Cronbach's alpha tables (csv, json) and distribution charts (svg, png)\n");
 }
 
