@@ -22,6 +22,7 @@
 #include "vitrine/pose/yaw_synthetic.h"
 #include "vitrine/twin/office_simulation.h"
 #include "vitrine/twin/twin_pipeline.h"
+#include "vitrine/twin/twin_run.h"
 #include "vitrine/pose/plane_camera_io.h"
 #include "vitrine/detect/models.h"
 #include "vitrine/core/progress.h"
@@ -365,128 +366,26 @@ void RegisterTwinRun(CLI::App& app) {
   cmd->add_option("--annotate-every", a->annotate_every, "Write every n-th annotated frame to OUTPUT/frames/ (0: only the last)")->capture_default_str();
   cmd->add_option("-o,--output", a->output, "Folder for changes.jsonl, twin.json, summary.md, annotated.png, floor_plan.png, occupancy.png");
   cmd->callback([a] {
-    twin::VideoSourceOptions vo;
-    vo.fps = a->fps;
-    vo.stride = a->stride;
-    vo.max_frames = a->max_frames;
-    auto source = twin::OpenFrameSource(a->source, vo, a->synth);
-    const bool synthetic = source->has_truth();
-    const std::string det_mode = a->detector == "auto" ? (synthetic ? "truth" : "model") : a->detector;
-    if (det_mode == "truth" && !synthetic) throw OptionsError("--detector truth needs --source synth (only it has exact boxes)");
-
-    twin::TwinPipelineOptions po;
-    twin::TwinOptions to = a->twin;
-    if (!a->class_config.empty()) {
-      po.classes = detect::LoadClassConfig(a->class_config);
-      to.mobility = twin::MobilityConfig::FromClassConfig(po.classes);
-    }
-    if (!a->periods.empty()) {
-      for (int i = 0; i < 3; ++i) to.mobility.period_s[i] = a->periods[i];
-    }
-    std::unique_ptr<detect::Detector> detector;
-    if (det_mode == "model") {
-      detect::DetectorOptions d;
-      if (!a->onnx.empty()) d.onnx = a->onnx;
-      else if (!a->cfg.empty() || !a->weights.empty()) d.darknet_cfg = a->cfg, d.darknet_weights = a->weights;
-      else d = detect::DefaultModelOptions();
-      d.input_size = {a->input_size, a->input_size};
-      d.conf_threshold = a->conf;
-      d.keep_classes = po.classes.ClassIndices(eval::Coco80Categories());
-      po.min_score = a->conf;
-      detector = std::make_unique<detect::Detector>(d);
-    }
-    std::optional<twin::FloorMapper> mapper;
-    if (!a->mapping.empty()) mapper.emplace(std::shared_ptr<const mapping::MappingModel>(mapping::LoadMappingModel(a->mapping)));
-    else if (!a->plane_camera.empty()) mapper.emplace(pose::ReadPlaneCamera(a->plane_camera));
-    else if (source->floor_camera()) mapper.emplace(*source->floor_camera());
-    else throw OptionsError("give --mapping MODEL.json or --plane-camera CAMERA.json: how image points map to the floor plan");
-
-    // Floor-plan extent: the synthetic room, else grown from what is seen.
-    Eigen::Vector2d lo(0, 0), hi(6, 6);
-    if (synthetic) hi = twin::OfficeWorld(a->synth.world).RoomSize();
-    to.grid_origin = lo;
-    to.grid_cell = 0.2;
-    to.grid_cols = static_cast<int>(std::ceil((hi.x() - lo.x()) / to.grid_cell));
-    to.grid_rows = static_cast<int>(std::ceil((hi.y() - lo.y()) / to.grid_cell));
-    twin::TwinState state(to);
-    twin::JsonLinesSink sink;
-    state.SetSink(&sink);
-    twin::TwinPipeline pipeline(detector.get(), *mapper, state, po);
-    spdlog::info("twin run: {} | detector: {} | floor: {}", source->Describe(),
-                 det_mode == "truth" ? "exact boxes from the renderer" : "model", mapper->Describe());
-
-    fs::path dir;
-    if (!a->output.empty()) {
-      dir = a->output;
-      EnsureDirectory(dir);
-      if (a->annotate_every > 0) EnsureDirectory(dir / "frames");
-    }
-    const std::size_t expected = synthetic ? static_cast<std::size_t>(a->synth.duration_s / a->synth.frame_interval_s) + 1 : 0;
-    Progress progress("twin", expected);
-    int frames = 0, observations = 0;
-    double detect_ms = 0, yaw_ms = 0, map_ms = 0, update_ms = 0, total_s = 0;
-    std::map<std::string, int> changes;
-    twin::FrameReport last;
-    cv::Mat last_image;
-    std::vector<twin::WorldItem> last_world;
-    while (true) {
-      std::optional<twin::Frame> frame = source->Next();
-      if (!frame) break;
-      const auto t1 = std::chrono::steady_clock::now();
-      twin::FrameReport r = pipeline.Process(*frame);
-      total_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-      frames++;
-      observations += static_cast<int>(r.observations.size());
-      detect_ms += r.detect_ms, yaw_ms += r.yaw_ms, map_ms += r.map_ms, update_ms += r.update_ms;
-      for (const auto& c : r.changes) changes[fmt::format("{}:{}", twin::ChangeKindName(c.kind), twin::MobilityName(c.object.mobility))]++;
-      if (!dir.empty() && a->annotate_every > 0 && frame->index % a->annotate_every == 0)
-        WriteImage(dir / "frames" / fmt::format("frame_{:06d}.jpg", frame->index), twin::DrawTwinFrame(frame->image, r, state));
-      last = std::move(r);
-      last_image = frame->image;
-      last_world = frame->world;
-      progress.Advance();
-    }
-    progress.Finish();
-    if (frames == 0) throw InputError(a->source, "no frames");
-
-    std::string text = fmt::format("{} frames, {} observations, {} changes published; per frame: perception + update {:.1f} ms "
-                                   "(detect {:.1f}, yaw {:.1f}, map {:.2f}, update {:.2f})\n\n",
-                                   frames, observations, sink.count(), 1000 * total_s / frames, detect_ms / frames, yaw_ms / frames, map_ms / frames, update_ms / frames);
-    text += "| mobility | period [s] | added | moved | removed |\n|---|---:|---:|---:|---:|\n";
-    for (twin::Mobility m : {twin::Mobility::kMovable, twin::Mobility::kPartiallyMovable, twin::Mobility::kImmovable}) {
-      auto get = [&](const char* kind) {
-        const auto it = changes.find(fmt::format("{}:{}", kind, twin::MobilityName(m)));
-        return it == changes.end() ? 0 : it->second;
-      };
-      text += fmt::format("| {} | {:g} | {} | {} | {} |\n", twin::MobilityName(m), to.mobility.Period(m), get("added"), get("moved"), get("removed"));
-    }
-    if (synthetic) text += "\nTwin vs. the simulated office at the last frame:\n\n" + twin::FormatAccuracyTable(twin::EvaluateAgainstWorld(state, last_world));
-    std::cout << text << std::flush;
-    if (dir.empty()) return;
-    sink.Write(dir / "changes.jsonl");
-    WriteFileAtomically(dir / "twin.json", state.ToJson() + "\n");
-    WriteFileAtomically(dir / "summary.md", text);
-    WriteImage(dir / "last_frame.png", last_image);
-    if (mapper->has_geometry()) pose::WritePlaneCamera(dir / "floor_camera.json", mapper->geometry());
-    nlohmann::json seen = nlohmann::json::array();
-    for (const auto& fo : last.observations) {
-      const auto& o = fo.observation;
-      nlohmann::json j = {{"class", o.object_class}, {"box", {fo.box.x, fo.box.y, fo.box.width, fo.box.height}}, {"score", fo.score},
-                          {"x", o.position.x()}, {"y", o.position.y()}, {"yaw_deg", fo.yaw_ok ? nlohmann::json(o.yaw_deg) : nlohmann::json()}};
-      for (const auto& w : last_world) {
-        if (fo.truth_id != 0 && w.id == fo.truth_id)
-          j["truth"] = {{"id", w.id}, {"x", w.position.x()}, {"y", w.position.y()}, {"yaw_deg", std::isfinite(w.yaw_deg) ? nlohmann::json(w.yaw_deg) : nlohmann::json()}};
-      }
-      seen.push_back(j);
-    }
-    WriteFileAtomically(dir / "last_observations.json", seen.dump(1) + "\n");
-    WriteImage(dir / "annotated.png", twin::DrawTwinFrame(last_image, last, state));
-    if (!synthetic) {
-      for (const auto& o : state.objects()) lo = lo.cwiseMin(o.position - Eigen::Vector2d::Constant(0.5)), hi = hi.cwiseMax(o.position + Eigen::Vector2d::Constant(0.5));
-    }
-    WriteImage(dir / "floor_plan.png", twin::RenderFloorPlan(state, lo, hi, 80, synthetic ? &last_world : nullptr));
-    WriteImage(dir / "occupancy.png", twin::RenderOccupancy(state.occupancy(), 16));
-    spdlog::info("wrote {}/changes.jsonl, twin.json, summary.md, last_frame.png, annotated.png, floor_plan.png, occupancy.png", dir.string());
+    twin::TwinRunOptions o;
+    o.source = a->source;
+    o.video.fps = a->fps;
+    o.video.stride = a->stride;
+    o.video.max_frames = a->max_frames;
+    o.synth = a->synth;
+    o.detector = a->detector;
+    o.model_cfg = a->cfg;
+    o.model_weights = a->weights;
+    o.model_onnx = a->onnx;
+    o.input_size = a->input_size;
+    o.conf = a->conf;
+    o.mapping = a->mapping;
+    o.plane_camera = a->plane_camera;
+    o.class_config = a->class_config;
+    if (!a->periods.empty()) o.periods = std::array<double, 3>{a->periods[0], a->periods[1], a->periods[2]};
+    o.twin = a->twin;
+    o.annotate_every = a->annotate_every;
+    o.output = a->output;
+    std::cout << twin::RunTwin(o).text << std::flush;
   });
 }
 

@@ -1,0 +1,164 @@
+#include "vitrine/twin/twin_run.h"
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "vitrine/core/error.h"
+#include "vitrine/core/image_io.h"
+#include "vitrine/core/progress.h"
+#include "vitrine/detect/models.h"
+#include "vitrine/eval/detection_coco.h"
+#include "vitrine/mapping/mapping_model.h"
+#include "vitrine/pose/plane_camera_io.h"
+#include "vitrine/twin/office_world.h"
+#include "vitrine/twin/twin_pipeline.h"
+#include "vitrine/twin/twin_sink.h"
+
+namespace vitrine::twin {
+
+void TwinRunOptions::Check() const {
+  ProblemList problems("twin run options");
+  problems.Require(!source.empty(), "a source is needed (synth, camera[:N], a video, or images)");
+  problems.Require(detector == "auto" || detector == "model" || detector == "truth", "detector must be auto, model or truth");
+  problems.Require(conf >= 0 && conf <= 1, "conf must be in [0, 1]");
+  problems.Require(input_size >= 0, "input_size must be >= 0");
+  problems.Require(annotate_every >= 0, "annotate_every must be >= 0");
+  problems.Require(video.stride >= 1 && video.max_frames >= 0 && video.fps >= 0, "video stride >= 1, max_frames >= 0, fps >= 0");
+  if (periods) {
+    for (const double p : *periods) problems.Require(p > 0, "periods must be > 0");
+  }
+  problems.ThrowIfAny();
+}
+
+TwinRunSummary RunTwin(const TwinRunOptions& options) {
+  options.Check();
+  auto source = OpenFrameSource(options.source, options.video, options.synth);
+  const bool synthetic = source->has_truth();
+  const std::string det_mode = options.detector == "auto" ? (synthetic ? "truth" : "model") : options.detector;
+  if (det_mode == "truth" && !synthetic) throw OptionsError("detector \"truth\" needs the synthetic source (only it has exact boxes)");
+
+  TwinPipelineOptions po;
+  TwinOptions to = options.twin;
+  if (!options.class_config.empty()) {
+    po.classes = detect::LoadClassConfig(options.class_config);
+    to.mobility = MobilityConfig::FromClassConfig(po.classes);
+  }
+  if (options.periods) {
+    for (int i = 0; i < 3; ++i) to.mobility.period_s[i] = (*options.periods)[i];
+  }
+  std::unique_ptr<detect::Detector> detector;
+  if (det_mode == "model") {
+    detect::DetectorOptions d;
+    if (!options.model_onnx.empty()) {
+      d.onnx = options.model_onnx;
+    } else if (!options.model_cfg.empty() || !options.model_weights.empty()) {
+      d.darknet_cfg = options.model_cfg, d.darknet_weights = options.model_weights;
+    } else {
+      d = detect::DefaultModelOptions();
+    }
+    d.input_size = {options.input_size, options.input_size};
+    d.conf_threshold = options.conf;
+    d.keep_classes = po.classes.ClassIndices(eval::Coco80Categories());
+    po.min_score = options.conf;
+    detector = std::make_unique<detect::Detector>(d);
+  }
+  std::optional<FloorMapper> mapper;
+  if (!options.mapping.empty()) mapper.emplace(std::shared_ptr<const mapping::MappingModel>(mapping::LoadMappingModel(options.mapping)));
+  else if (!options.plane_camera.empty()) mapper.emplace(pose::ReadPlaneCamera(options.plane_camera));
+  else if (source->floor_camera()) mapper.emplace(*source->floor_camera());
+  else throw OptionsError("give --mapping MODEL.json or --plane-camera CAMERA.json: how image points map to the floor plan");
+
+  // Floor-plan extent: the synthetic room, else grown from what is seen.
+  Eigen::Vector2d lo(0, 0), hi(6, 6);
+  if (synthetic) hi = OfficeWorld(options.synth.world).RoomSize();
+  to.grid_origin = lo;
+  to.grid_cell = 0.2;
+  to.grid_cols = static_cast<int>(std::ceil((hi.x() - lo.x()) / to.grid_cell));
+  to.grid_rows = static_cast<int>(std::ceil((hi.y() - lo.y()) / to.grid_cell));
+  TwinState state(to);
+  JsonLinesSink sink;
+  state.SetSink(&sink);
+  TwinPipeline pipeline(detector.get(), *mapper, state, po);
+  spdlog::info("twin run: {} | detector: {} | floor: {}", source->Describe(),
+               det_mode == "truth" ? "exact boxes from the renderer" : "model", mapper->Describe());
+
+  const fs::path dir = options.output;
+  if (!dir.empty()) {
+    EnsureDirectory(dir);
+    if (options.annotate_every > 0) EnsureDirectory(dir / "frames");
+  }
+  const std::size_t expected = synthetic ? static_cast<std::size_t>(options.synth.duration_s / options.synth.frame_interval_s) + 1 : 0;
+  Progress progress("twin", expected);
+  int frames = 0, observations = 0;
+  double detect_ms = 0, yaw_ms = 0, map_ms = 0, update_ms = 0, total_s = 0;
+  std::map<std::string, int> changes;
+  FrameReport last;
+  cv::Mat last_image;
+  std::vector<WorldItem> last_world;
+  while (true) {
+    std::optional<Frame> frame = source->Next();
+    if (!frame) break;
+    const auto t1 = std::chrono::steady_clock::now();
+    FrameReport r = pipeline.Process(*frame);
+    total_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+    frames++;
+    observations += static_cast<int>(r.observations.size());
+    detect_ms += r.detect_ms, yaw_ms += r.yaw_ms, map_ms += r.map_ms, update_ms += r.update_ms;
+    for (const auto& c : r.changes) changes[fmt::format("{}:{}", ChangeKindName(c.kind), MobilityName(c.object.mobility))]++;
+    if (!dir.empty() && options.annotate_every > 0 && frame->index % options.annotate_every == 0)
+      WriteImage(dir / "frames" / fmt::format("frame_{:06d}.jpg", frame->index), DrawTwinFrame(frame->image, r, state));
+    last = std::move(r);
+    last_image = frame->image;
+    last_world = frame->world;
+    progress.Advance();
+  }
+  progress.Finish();
+  if (frames == 0) throw InputError(options.source, "no frames");
+
+  std::string text = fmt::format("{} frames, {} observations, {} changes published; per frame: perception + update {:.1f} ms "
+                                 "(detect {:.1f}, yaw {:.1f}, map {:.2f}, update {:.2f})\n\n",
+                                 frames, observations, sink.count(), 1000 * total_s / frames, detect_ms / frames, yaw_ms / frames, map_ms / frames, update_ms / frames);
+  text += "| mobility | period [s] | added | moved | removed |\n|---|---:|---:|---:|---:|\n";
+  for (Mobility m : {Mobility::kMovable, Mobility::kPartiallyMovable, Mobility::kImmovable}) {
+    auto get = [&](const char* kind) {
+      const auto it = changes.find(fmt::format("{}:{}", kind, MobilityName(m)));
+      return it == changes.end() ? 0 : it->second;
+    };
+    text += fmt::format("| {} | {:g} | {} | {} | {} |\n", MobilityName(m), to.mobility.Period(m), get("added"), get("moved"), get("removed"));
+  }
+  if (synthetic) text += "\nTwin vs. the simulated office at the last frame:\n\n" + FormatAccuracyTable(EvaluateAgainstWorld(state, last_world));
+  TwinRunSummary summary{frames, observations, sink.count(), text};
+  if (dir.empty()) return summary;
+  sink.Write(dir / "changes.jsonl");
+  WriteFileAtomically(dir / "twin.json", state.ToJson() + "\n");
+  WriteFileAtomically(dir / "summary.md", text);
+  WriteImage(dir / "last_frame.png", last_image);
+  if (mapper->has_geometry()) pose::WritePlaneCamera(dir / "floor_camera.json", mapper->geometry());
+  nlohmann::json seen = nlohmann::json::array();
+  for (const auto& fo : last.observations) {
+    const auto& o = fo.observation;
+    nlohmann::json j = {{"class", o.object_class}, {"box", {fo.box.x, fo.box.y, fo.box.width, fo.box.height}}, {"score", fo.score},
+                        {"x", o.position.x()}, {"y", o.position.y()}, {"yaw_deg", fo.yaw_ok ? nlohmann::json(o.yaw_deg) : nlohmann::json()}};
+    for (const auto& w : last_world) {
+      if (fo.truth_id != 0 && w.id == fo.truth_id)
+        j["truth"] = {{"id", w.id}, {"x", w.position.x()}, {"y", w.position.y()}, {"yaw_deg", std::isfinite(w.yaw_deg) ? nlohmann::json(w.yaw_deg) : nlohmann::json()}};
+    }
+    seen.push_back(j);
+  }
+  WriteFileAtomically(dir / "last_observations.json", seen.dump(1) + "\n");
+  WriteImage(dir / "annotated.png", DrawTwinFrame(last_image, last, state));
+  if (!synthetic) {
+    for (const auto& o : state.objects()) lo = lo.cwiseMin(o.position - Eigen::Vector2d::Constant(0.5)), hi = hi.cwiseMax(o.position + Eigen::Vector2d::Constant(0.5));
+  }
+  WriteImage(dir / "floor_plan.png", RenderFloorPlan(state, lo, hi, 80, synthetic ? &last_world : nullptr));
+  WriteImage(dir / "occupancy.png", RenderOccupancy(state.occupancy(), 16));
+  spdlog::info("wrote {}/changes.jsonl, twin.json, summary.md, last_frame.png, annotated.png, floor_plan.png, occupancy.png", dir.string());
+  return summary;
+}
+
+}  // namespace vitrine::twin

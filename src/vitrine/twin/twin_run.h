@@ -1,0 +1,45 @@
+#pragma once
+// The twin's update loop as one call (what `vitrine twin run` does, and what a server
+// hosting a live twin will run): frames from a source -> detections -> yaw -> floor
+// positions -> TwinState, with the published changes, a summary and the output files.
+#include <array>
+#include <optional>
+#include <string>
+
+#include "vitrine/core/file_util.h"
+#include "vitrine/twin/frame_source.h"
+#include "vitrine/twin/twin_state.h"
+
+namespace vitrine::twin {
+
+struct TwinRunOptions {
+  std::string source;  // synth | camera | camera:N | a video file | an image folder or glob
+  VideoSourceOptions video;
+  SyntheticOfficeOptions synth;
+  // auto | model | truth (truth: the synthetic office's exact boxes; auto: truth for synth, else model).
+  std::string detector = "auto";
+  // The model (empty: the shipped Yolo-Fastest): Darknet cfg + weights, or an ONNX YOLO export.
+  std::string model_cfg, model_weights, model_onnx;
+  int input_size = 0;  // network input side (0: the model's)
+  float conf = 0.25f;
+  // How image points map to the floor (one of them, unless the source knows its camera).
+  std::string mapping;       // a mapping model JSON (`vitrine mapping fit`)
+  std::string plane_camera;  // the camera w.r.t. the floor (JSON, pose/plane_camera_io.h)
+  std::string class_config;  // classes, mobility and periods (YAML/JSON); empty: the defaults
+  std::optional<std::array<double, 3>> periods;  // movable, partially movable, immovable (s)
+  TwinOptions twin;
+  int annotate_every = 0;  // write every n-th annotated frame to output/frames/ (0: none)
+  fs::path output;         // folder for the files (empty: none)
+  void Check() const;
+};
+
+struct TwinRunSummary {
+  int frames = 0, observations = 0;
+  int changes_published = 0;
+  std::string text;  // timings, changes per mobility class (and accuracy for synth), as Markdown
+};
+
+// Throws OptionsError / InputError for bad options, sources or models (naming them).
+TwinRunSummary RunTwin(const TwinRunOptions& options);
+
+}  // namespace vitrine::twin

@@ -1,0 +1,71 @@
+#include "vitrine/twin/twin_run.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+
+#include "vitrine/core/error.h"
+#include "vitrine/testing/test_utils.h"
+
+namespace vitrine::twin {
+namespace {
+
+TwinRunOptions SmallSyntheticRun(const fs::path& out) {
+  TwinRunOptions o;
+  o.source = "synth";
+  o.synth.camera.width = 320;
+  o.synth.camera.height = 240;
+  o.synth.camera.supersample = 1;
+  o.synth.duration_s = 30;
+  o.synth.frame_interval_s = 10;
+  o.annotate_every = 2;
+  o.output = out;
+  return o;
+}
+
+TEST(RunTwin, SyntheticOfficeWritesTheTwinAndItsReports) {
+  const testing::TempDir dir;
+  const TwinRunSummary s = RunTwin(SmallSyntheticRun(dir.path()));
+  EXPECT_EQ(s.frames, 4);  // t = 0, 10, 20, 30 s
+  EXPECT_GT(s.observations, 4 * 8);
+  EXPECT_GT(s.changes_published, 8);
+  EXPECT_NE(s.text.find("Twin vs. the simulated office"), std::string::npos);
+  for (const char* f : {"changes.jsonl", "twin.json", "summary.md", "annotated.png", "floor_plan.png", "occupancy.png",
+                        "last_observations.json", "floor_camera.json", "frames/frame_000000.jpg", "frames/frame_000002.jpg"}) {
+    EXPECT_TRUE(fs::exists(dir.path() / f)) << f;
+  }
+  std::ifstream twin(dir.path() / "twin.json");
+  const nlohmann::json j = nlohmann::json::parse(twin);
+  EXPECT_FALSE(j.empty());
+  // The same run gives the same twin.
+  const testing::TempDir again;
+  RunTwin(SmallSyntheticRun(again.path()));
+  std::ifstream first(dir.path() / "twin.json"), second(again.path() / "twin.json");
+  EXPECT_EQ(std::string(std::istreambuf_iterator<char>(first), {}), std::string(std::istreambuf_iterator<char>(second), {}));
+}
+
+TEST(RunTwin, BadOptionsAndSourcesAreClearErrors) {
+  TwinRunOptions o = SmallSyntheticRun({});
+  o.detector = "oracle";
+  EXPECT_THROW(RunTwin(o), OptionsError);
+  o = SmallSyntheticRun({});
+  o.source.clear();
+  EXPECT_THROW(RunTwin(o), OptionsError);
+  o = SmallSyntheticRun({});
+  o.periods = std::array<double, 3>{1, 0, 3};
+  EXPECT_THROW(RunTwin(o), OptionsError);
+  // Exact boxes exist only for the synthetic office.
+  const testing::TempDir dir;
+  cv::imwrite((dir.path() / "frame.png").string(), cv::Mat(48, 64, CV_8UC3, cv::Scalar(90, 120, 150)));
+  o = SmallSyntheticRun({});
+  o.source = dir.path().string();
+  o.detector = "truth";
+  EXPECT_THROW(RunTwin(o), OptionsError);
+  o.source = (dir.path() / "missing.mp4").string();
+  EXPECT_THROW(RunTwin(o), InputError);
+}
+
+}  // namespace
+}  // namespace vitrine::twin
