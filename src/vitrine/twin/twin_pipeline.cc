@@ -173,7 +173,9 @@ FrameReport TwinPipeline::Process(const Frame& frame) {
   std::vector<Observation> obs;
   obs.reserve(report.observations.size());
   for (const auto& fo : report.observations) obs.push_back(fo.observation);
-  report.changes = state_.Update(obs, frame.time_s);
+  std::vector<int> ids;
+  report.changes = state_.Update(obs, frame.time_s, &ids);
+  for (std::size_t i = 0; i < ids.size(); ++i) report.observations[i].twin_id = ids[i];
   report.update_ms = MsSince(t3);
   return report;
 }
@@ -231,16 +233,9 @@ cv::Mat DrawTwinFrame(const cv::Mat& image, const FrameReport& report, const Twi
   cv::Mat out = image.clone();
   for (const auto& fo : report.observations) {
     const Observation& o = fo.observation;
-    // The twin object this observation continued: same class, nearest.
-    const TwinObject* best = nullptr;
-    double best_d = state.options().match_distance;
-    for (const auto& obj : state.objects()) {
-      const double d = (obj.position - o.position).norm();
-      if (obj.object_class == o.object_class && d < best_d) best = &obj, best_d = d;
-    }
     const cv::Scalar color = MobilityColor(state.options().mobility.MobilityOf(o.object_class));
     cv::rectangle(out, fo.box, color, 2, cv::LINE_AA);
-    std::string text = best ? fmt::format("{} #{}", o.object_class, best->id) : o.object_class;
+    std::string text = fo.twin_id != 0 ? fmt::format("{} #{}", o.object_class, fo.twin_id) : o.object_class;
     if (fo.yaw_ok) text += fmt::format(" {:.0f}deg", o.yaw_deg);
     Label(out, text, {static_cast<int>(fo.box.x), static_cast<int>(fo.box.y) - 1}, color, 0.38);
   }

@@ -70,6 +70,7 @@ struct FrameObservation {
   float score = 1;
   bool yaw_ok = false;
   int truth_id = 0;  // synthetic source: the world item the box belongs to
+  int twin_id = 0;   // the twin object this observation updated or created (0: its class was not due)
 };
 
 struct FrameReport {

@@ -171,7 +171,8 @@ void TwinState::UpdateStatistics(double dt) {
   }
 }
 
-std::vector<TwinChange> TwinState::Update(const std::vector<Observation>& observations, double t) {
+std::vector<TwinChange> TwinState::Update(const std::vector<Observation>& observations, double t, std::vector<int>* object_ids) {
+  if (object_ids) object_ids->assign(observations.size(), 0);
   if (!std::isfinite(t)) throw std::invalid_argument("TwinState::Update: time must be finite");
   if (has_frame_ && t < last_frame_) throw std::invalid_argument(fmt::format("TwinState::Update: time went back ({} < {})", t, last_frame_));
   // The state held since the previous frame accounts for the time in between.
@@ -213,6 +214,7 @@ std::vector<TwinChange> TwinState::Update(const std::vector<Observation>& observ
       if (obj_used[p.obj] || obs_used[p.obs]) continue;
       obj_used[p.obj] = obs_used[p.obs] = true;
       TwinObject& o = objects_[p.obj];
+      if (object_ids) (*object_ids)[p.obs] = o.id;
       const Observation& z = observations[p.obs];
       const Eigen::Vector2d before = o.position;
       o.position += options_.smoothing * (z.position - o.position);
@@ -241,6 +243,7 @@ std::vector<TwinChange> TwinState::Update(const std::vector<Observation>& observ
       const Observation& z = observations[i];
       TwinObject o;
       o.id = next_id_++;
+      if (object_ids) (*object_ids)[i] = o.id;
       o.object_class = z.object_class;
       o.mobility = m;
       o.position = o.published_position = z.position;

@@ -123,7 +123,9 @@ class TwinState {
   // std::invalid_argument when time goes back). Only the mobility classes that are
   // due at `t` are updated; the others' observations are ignored until their next
   // due time. Returns the changes, which are also published to the sink if one is set.
-  std::vector<TwinChange> Update(const std::vector<Observation>& observations, double t);
+  // `object_ids` (optional) receives, per observation, the id of the twin object it
+  // updated or created, or 0 when it was ignored (its class not due, no position).
+  std::vector<TwinChange> Update(const std::vector<Observation>& observations, double t, std::vector<int>* object_ids = nullptr);
 
   // True when mobility class `m` would be updated by a frame at time `t`.
   bool IsDue(Mobility m, double t) const;

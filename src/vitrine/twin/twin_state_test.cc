@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "vitrine/core/error.h"
 #include "vitrine/testing/test_utils.h"
 
@@ -122,6 +124,29 @@ TEST(TwinState, TracksIdsAddsAndRemovesWithSink) {
   EXPECT_EQ(sink.calls, (std::vector<double>{0, 1, 5}));
   EXPECT_EQ(sink.total, 5);
   EXPECT_THROW(twin.Update({}, 4), std::invalid_argument);
+}
+
+TEST(TwinState, ReturnsWhichObjectEachObservationUpdated) {
+  TwinState twin;
+  std::vector<int> ids;
+  twin.Update({Obs("person", 0, 0), Obs("person", 3, 0), Obs("dining table", 1, 1)}, 0, &ids);
+  ASSERT_EQ(ids.size(), 3u);
+  const int a = ids[0], b = ids[1];
+  EXPECT_NE(a, b);
+  EXPECT_NE(ids[2], 0);
+  // Reordered observations map to the same objects; an unmatched one starts a new object,
+  // and one without a position is ignored (0).
+  twin.Update({Obs("person", 3.1, 0), Obs("person", 0.1, 0), Obs("person", 9, 9), Obs("person", NAN, 0)}, 1, &ids);
+  ASSERT_EQ(ids.size(), 4u);
+  EXPECT_EQ(ids[0], b);
+  EXPECT_EQ(ids[1], a);
+  ASSERT_NE(twin.Find(ids[2]), nullptr);
+  EXPECT_EQ(twin.Find(ids[2])->position, Eigen::Vector2d(9, 9));
+  EXPECT_EQ(ids[3], 0);
+  // A class that is not due (immovable: once a day) is not associated.
+  twin.Update({Obs("dining table", 1, 1), Obs("person", 0.1, 0)}, 3, &ids);
+  EXPECT_EQ(ids[0], 0);
+  EXPECT_EQ(ids[1], a);
 }
 
 TEST(TwinState, OccupancyAndAssetUse) {
