@@ -4,6 +4,7 @@
 #include <numeric>
 #include <vector>
 
+#include "vitrine/core/enum_names.h"
 #include "vitrine/core/error.h"
 #include "vitrine/core/parallel.h"
 #include "vitrine/core/progress.h"
@@ -115,6 +116,27 @@ TEST(TrajectoryIo, TumAndKittiRoundTrip) {
   }
   WriteFileAtomically(dir / "bad.txt", "1 2 3\n");
   EXPECT_THROW(ReadTumTrajectory(dir / "bad.txt"), InputError);
+}
+
+}  // namespace
+}  // namespace vitrine
+
+namespace vitrine {
+namespace {
+
+enum class Fruit { kApple, kPear, kPlum };
+constexpr std::array<EnumName<Fruit>, 2> kFruitNames{{{Fruit::kApple, "apple"}, {Fruit::kPear, "pear"}}};
+
+TEST(EnumNames, ParseAndPrintFromOneTable) {
+  EXPECT_EQ(ParseEnum(kFruitNames, "pear", "fruit"), Fruit::kPear);
+  EXPECT_EQ(EnumToString(kFruitNames, Fruit::kApple), "apple");
+  EXPECT_EQ(EnumToString(kFruitNames, Fruit::kPlum), "?");
+  try {
+    ParseEnum(kFruitNames, "kiwi", "fruit");
+    FAIL() << "kiwi parsed";
+  } catch (const OptionsError& e) {
+    EXPECT_NE(std::string(e.what()).find("unknown fruit 'kiwi' (valid: apple, pear)"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace

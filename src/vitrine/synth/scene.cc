@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "vitrine/core/enum_names.h"
 #include "vitrine/core/error.h"
 #include "vitrine/synth/random.h"
 
@@ -427,28 +428,14 @@ Scene MakeScene(const SceneOptions& options) {
   return scene;
 }
 
-SceneKind ParseSceneKind(const std::string& name) {
-  if (name == "room") return SceneKind::kRoom;
-  if (name == "gallery") return SceneKind::kGallery;
-  if (name == "office") return SceneKind::kOffice;
-  throw OptionsError(fmt::format("unknown scene '{}' (valid: room, gallery, office)", name));
-}
+namespace {
+constexpr std::array<EnumName<SceneKind>, 3> kSceneNames{{{SceneKind::kRoom, "room"}, {SceneKind::kGallery, "gallery"}, {SceneKind::kOffice, "office"}}};
+constexpr std::array<EnumName<TextureMode>, 2> kTextureNames{{{TextureMode::kRich, "rich"}, {TextureMode::kPoor, "poor"}}};
+}  // namespace
 
-TextureMode ParseTextureMode(const std::string& name) {
-  if (name == "rich") return TextureMode::kRich;
-  if (name == "poor") return TextureMode::kPoor;
-  throw OptionsError(fmt::format("unknown texture mode '{}' (valid: rich, poor)", name));
-}
-
-std::string ToString(SceneKind kind) {
-  switch (kind) {
-    case SceneKind::kRoom: return "room";
-    case SceneKind::kGallery: return "gallery";
-    case SceneKind::kOffice: return "office";
-  }
-  return "?";
-}
-
-std::string ToString(TextureMode mode) { return mode == TextureMode::kRich ? "rich" : "poor"; }
+SceneKind ParseSceneKind(const std::string& name) { return ParseEnum(kSceneNames, name, "scene"); }
+TextureMode ParseTextureMode(const std::string& name) { return ParseEnum(kTextureNames, name, "texture mode"); }
+std::string ToString(SceneKind kind) { return EnumToString(kSceneNames, kind); }
+std::string ToString(TextureMode mode) { return EnumToString(kTextureNames, mode); }
 
 }  // namespace vitrine::synth

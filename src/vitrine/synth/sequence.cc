@@ -5,6 +5,7 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
+#include "vitrine/core/enum_names.h"
 #include "vitrine/core/error.h"
 #include "vitrine/core/image_io.h"
 #include "vitrine/core/progress.h"
@@ -82,21 +83,13 @@ void SequenceOptions::Check() const {
   render.Check();
 }
 
-TrajectoryKind ParseTrajectoryKind(const std::string& name) {
-  if (name == "orbit") return TrajectoryKind::kOrbit;
-  if (name == "walk") return TrajectoryKind::kWalk;
-  if (name == "handheld") return TrajectoryKind::kHandheld;
-  throw OptionsError(fmt::format("unknown trajectory '{}' (valid: orbit, walk, handheld)", name));
-}
+namespace {
+constexpr std::array<EnumName<TrajectoryKind>, 3> kTrajectoryNames{
+    {{TrajectoryKind::kOrbit, "orbit"}, {TrajectoryKind::kWalk, "walk"}, {TrajectoryKind::kHandheld, "handheld"}}};
+}  // namespace
 
-std::string ToString(TrajectoryKind kind) {
-  switch (kind) {
-    case TrajectoryKind::kOrbit: return "orbit";
-    case TrajectoryKind::kWalk: return "walk";
-    case TrajectoryKind::kHandheld: return "handheld";
-  }
-  return "?";
-}
+TrajectoryKind ParseTrajectoryKind(const std::string& name) { return ParseEnum(kTrajectoryNames, name, "trajectory"); }
+std::string ToString(TrajectoryKind kind) { return EnumToString(kTrajectoryNames, kind); }
 
 PinholeCamera SequenceCamera(const SequenceOptions& o) {
   PinholeCamera c;
