@@ -118,7 +118,8 @@ struct Table {
     // Orientation: for "corner 0 inside" the surface normal must point away from corner 0
     // (towards positive values); flip every case when the rule produced the opposite.
     const auto& t = cases[1].at(0);
-    auto mid = [](int e) { return (CornerPos(kEdgeCorners[e][0]) + CornerPos(kEdgeCorners[e][1])) / 2.0; };
+    // Returns a Vector3d, not an Eigen expression that would refer to the destroyed CornerPos temporaries.
+    auto mid = [](int e) -> Eigen::Vector3d { return (CornerPos(kEdgeCorners[e][0]) + CornerPos(kEdgeCorners[e][1])) / 2.0; };
     const Eigen::Vector3d nrm = (mid(t[1]) - mid(t[0])).cross(mid(t[2]) - mid(t[0]));
     if (nrm.dot(Eigen::Vector3d(1, 1, 1)) < 0) {
       for (auto& c : cases) {
