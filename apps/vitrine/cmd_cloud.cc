@@ -28,17 +28,7 @@ namespace vitrine::app {
 namespace {
 
 PinholeCamera ParseIntrinsics(const std::string& text, cv::Size size) {
-  std::vector<double> v;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    try {
-      v.push_back(std::stod(item));
-    } catch (...) {
-      throw OptionsError(fmt::format("--intrinsics: '{}' is not a number", item));
-    }
-  }
-  if (v.size() != 4) throw OptionsError("--intrinsics needs fx,fy,cx,cy");
+  const std::vector<double> v = ParseNumbers(text, "--intrinsics", 4, "fx,fy,cx,cy");
   PinholeCamera cam;
   cam.fx = v[0];
   cam.fy = v[1];
@@ -93,18 +83,8 @@ double Sharpness(const cv::Mat& bgr) {
 }
 
 Eigen::Vector3f ParseVector3(const std::string& text, const std::string& option) {
-  std::vector<float> v;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    try {
-      v.push_back(std::stof(item));
-    } catch (...) {
-      throw OptionsError(fmt::format("{}: '{}' is not a number", option, item));
-    }
-  }
-  if (v.size() != 3) throw OptionsError(fmt::format("{} needs x,y,z", option));
-  return {v[0], v[1], v[2]};
+  const std::vector<double> v = ParseNumbers(text, option, 3, "x,y,z");
+  return Eigen::Vector3d(v[0], v[1], v[2]).cast<float>();
 }
 
 // The Poisson options shared by `reconstruct --mesh-method poisson` and `mesh`.

@@ -34,16 +34,6 @@ struct EvalStereoArgs {
   bool list = false;
 };
 
-std::vector<std::string> SplitList(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream in(s);
-  for (std::string item; std::getline(in, item, ',');) {
-    const auto b = item.find_first_not_of(' '), e = item.find_last_not_of(' ');
-    if (b != std::string::npos) out.push_back(item.substr(b, e - b + 1));
-  }
-  return out;
-}
-
 // Every method `vitrine eval stereo` can run, by name. S-ELAS appears as "s-elas"
 // (with --preset) and "s-elas:<preset>" for each preset, so presets compare side by side.
 eval::StereoMethodRegistry BuildRegistry(const EvalStereoArgs& a) {

@@ -32,16 +32,6 @@
 namespace vitrine::app {
 namespace {
 
-std::vector<std::string> SplitList(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream in(s);
-  std::string item;
-  while (std::getline(in, item, ',')) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
-}
-
 void RegisterMapping(CLI::App& app) {
   CLI::App* mapping = GetOrAddSubcommand(app, "mapping", "Image -> floor-plan mapping models (fit, cross-validate, data)");
 
@@ -327,63 +317,43 @@ void RegisterTwinRun(CLI::App& app) {
   CLI::App* twin = GetOrAddSubcommand(app, "twin", "Digital-twin state: mobility schedule, tracking, occupancy and asset use");
   auto* cmd = twin->add_subcommand("run", "Twin update loop: frames -> detect -> yaw -> floor map -> twin state (-> changes.jsonl)");
   struct Args {
-    std::string source, detector = "auto", cfg, weights, onnx, mapping, plane_camera, class_config, output;
+    twin::TwinRunOptions run;  // the flags fill it directly
     std::vector<double> periods;
-    int input_size = 0, annotate_every = 0, max_frames = 0, stride = 1;
-    float conf = 0.25f;
-    double fps = 0;
-    twin::SyntheticOfficeOptions synth;
-    twin::TwinOptions twin;
+    std::string output;
   };
   auto a = std::make_shared<Args>();
-  a->synth.camera.supersample = 1;
-  a->synth.duration_s = 900;
-  a->synth.frame_interval_s = 3;
-  cmd->add_option("--source", a->source, "synth | camera | camera:N | a video file | an image folder or glob")->required();
-  cmd->add_option("--detector", a->detector, "auto | model | truth (truth: the synthetic office's exact boxes; auto: truth for synth, else model)")
+  a->run.synth.camera.supersample = 1;
+  a->run.synth.duration_s = 900;
+  a->run.synth.frame_interval_s = 3;
+  cmd->add_option("--source", a->run.source, "synth | camera | camera:N | a video file | an image folder or glob")->required();
+  cmd->add_option("--detector", a->run.detector, "auto | model | truth (truth: the synthetic office's exact boxes; auto: truth for synth, else model)")
       ->check(CLI::IsMember({"auto", "model", "truth"}))->capture_default_str();
-  cmd->add_option("--model", a->cfg, "Darknet .cfg (default: the shipped Yolo-Fastest 1.1)");
-  cmd->add_option("--weights", a->weights, "Darknet .weights (with --model)");
-  cmd->add_option("--onnx", a->onnx, "ONNX YOLO export");
-  cmd->add_option("--input-size", a->input_size, "Network input side (default: the model's)");
-  cmd->add_option("--conf", a->conf, "Detection confidence threshold")->capture_default_str();
-  cmd->add_option("--mapping", a->mapping, "Image -> floor model JSON (from `vitrine mapping fit`)");
-  cmd->add_option("--plane-camera", a->plane_camera, "Camera w.r.t. the floor (JSON as for `vitrine yaw estimate`); synth has its own");
-  cmd->add_option("--class-config", a->class_config, "Classes of interest, mobility and periods (YAML/JSON, e.g. data/detect/office_classes.yaml)");
+  cmd->add_option("--model", a->run.model_cfg, "Darknet .cfg (default: the shipped Yolo-Fastest 1.1)");
+  cmd->add_option("--weights", a->run.model_weights, "Darknet .weights (with --model)");
+  cmd->add_option("--onnx", a->run.model_onnx, "ONNX YOLO export");
+  cmd->add_option("--input-size", a->run.input_size, "Network input side (default: the model's)");
+  cmd->add_option("--conf", a->run.conf, "Detection confidence threshold")->capture_default_str();
+  cmd->add_option("--mapping", a->run.mapping, "Image -> floor model JSON (from `vitrine mapping fit`)");
+  cmd->add_option("--plane-camera", a->run.plane_camera, "Camera w.r.t. the floor (JSON as for `vitrine yaw estimate`); synth has its own");
+  cmd->add_option("--class-config", a->run.class_config, "Classes of interest, mobility and periods (YAML/JSON, e.g. data/detect/office_classes.yaml)");
   cmd->add_option("--periods", a->periods, "Update periods movable,partially_movable,immovable (s)")->expected(3)->delimiter(',');
-  cmd->add_option("--fps", a->fps, "Frame rate for images (and videos without timestamps)");
-  cmd->add_option("--stride", a->stride, "Every n-th frame of a video / image list")->capture_default_str();
-  cmd->add_option("--max-frames", a->max_frames, "Stop after this many frames (0: all)")->capture_default_str();
-  cmd->add_option("--duration", a->synth.duration_s, "synth: simulated seconds")->capture_default_str();
-  cmd->add_option("--frame-interval", a->synth.frame_interval_s, "synth: seconds between frames")->capture_default_str();
-  cmd->add_option("--desks", a->synth.world.desks, "synth: desks (keyboard, laptop, chair each)")->capture_default_str();
-  cmd->add_option("--people", a->synth.world.people, "synth: people")->capture_default_str();
-  cmd->add_option("--seed", a->synth.world.seed, "synth: random seed")->capture_default_str();
-  cmd->add_option("--width", a->synth.camera.width, "synth: image width")->capture_default_str();
-  cmd->add_option("--height", a->synth.camera.height, "synth: image height")->capture_default_str();
-  cmd->add_option("--supersample", a->synth.camera.supersample, "synth: K x K samples per pixel")->capture_default_str();
-  cmd->add_option("--match-distance", a->twin.match_distance, "An observation continues an object of its class within this (m)")->capture_default_str();
-  cmd->add_option("--annotate-every", a->annotate_every, "Write every n-th annotated frame to OUTPUT/frames/ (0: only the last)")->capture_default_str();
+  cmd->add_option("--fps", a->run.video.fps, "Frame rate for images (and videos without timestamps)");
+  cmd->add_option("--stride", a->run.video.stride, "Every n-th frame of a video / image list")->capture_default_str();
+  cmd->add_option("--max-frames", a->run.video.max_frames, "Stop after this many frames (0: all)")->capture_default_str();
+  cmd->add_option("--duration", a->run.synth.duration_s, "synth: simulated seconds")->capture_default_str();
+  cmd->add_option("--frame-interval", a->run.synth.frame_interval_s, "synth: seconds between frames")->capture_default_str();
+  cmd->add_option("--desks", a->run.synth.world.desks, "synth: desks (keyboard, laptop, chair each)")->capture_default_str();
+  cmd->add_option("--people", a->run.synth.world.people, "synth: people")->capture_default_str();
+  cmd->add_option("--seed", a->run.synth.world.seed, "synth: random seed")->capture_default_str();
+  cmd->add_option("--width", a->run.synth.camera.width, "synth: image width")->capture_default_str();
+  cmd->add_option("--height", a->run.synth.camera.height, "synth: image height")->capture_default_str();
+  cmd->add_option("--supersample", a->run.synth.camera.supersample, "synth: K x K samples per pixel")->capture_default_str();
+  cmd->add_option("--match-distance", a->run.twin.match_distance, "An observation continues an object of its class within this (m)")->capture_default_str();
+  cmd->add_option("--annotate-every", a->run.annotate_every, "Write every n-th annotated frame to OUTPUT/frames/ (0: only the last)")->capture_default_str();
   cmd->add_option("-o,--output", a->output, "Folder for changes.jsonl, twin.json, summary.md, annotated.png, floor_plan.png, occupancy.png");
   cmd->callback([a] {
-    twin::TwinRunOptions o;
-    o.source = a->source;
-    o.video.fps = a->fps;
-    o.video.stride = a->stride;
-    o.video.max_frames = a->max_frames;
-    o.synth = a->synth;
-    o.detector = a->detector;
-    o.model_cfg = a->cfg;
-    o.model_weights = a->weights;
-    o.model_onnx = a->onnx;
-    o.input_size = a->input_size;
-    o.conf = a->conf;
-    o.mapping = a->mapping;
-    o.plane_camera = a->plane_camera;
-    o.class_config = a->class_config;
+    twin::TwinRunOptions o = a->run;
     if (!a->periods.empty()) o.periods = std::array<double, 3>{a->periods[0], a->periods[1], a->periods[2]};
-    o.twin = a->twin;
-    o.annotate_every = a->annotate_every;
     o.output = a->output;
     std::cout << twin::RunTwin(o).text << std::flush;
   });

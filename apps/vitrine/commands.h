@@ -1,7 +1,14 @@
 #pragma once
 // Each area of the CLI lives in its own cmd_<area>.cc and registers its
 // subcommands here. Commands only parse options and call library code.
+#include <fmt/format.h>
+
 #include <CLI/CLI.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "vitrine/core/error.h"
 
 namespace vitrine::app {
 
@@ -14,6 +21,34 @@ inline CLI::App* GetOrAddSubcommand(CLI::App& parent, const std::string& name, c
   CLI::App* sub = parent.add_subcommand(name, description);
   sub->require_subcommand(1);
   return sub;
+}
+
+// "a,b,,c" -> {a, b, c} (empty items dropped).
+inline std::vector<std::string> SplitList(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream in(s);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+// Exactly `count` comma-separated numbers for `option` ("fx,fy,cx,cy"); OptionsError naming it otherwise.
+inline std::vector<double> ParseNumbers(const std::string& text, const std::string& option, std::size_t count,
+                                        const std::string& form) {
+  std::vector<double> v;
+  for (const std::string& item : SplitList(text)) {
+    std::size_t used = 0;
+    try {
+      v.push_back(std::stod(item, &used));
+    } catch (...) {
+      used = 0;
+    }
+    if (used != item.size()) throw OptionsError(fmt::format("{}: '{}' is not a number", option, item));
+  }
+  if (v.size() != count) throw OptionsError(fmt::format("{} needs {}", option, form));
+  return v;
 }
 
 void RegisterDemoCommand(CLI::App& app);

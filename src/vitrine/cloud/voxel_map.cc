@@ -25,8 +25,7 @@ inline int FloorInt(float x) {
 constexpr int kBlockShift = 2;
 constexpr int kBlockEdge = 1 << kBlockShift;
 constexpr int kBlockMask = kBlockEdge - 1;
-constexpr int kBlockVoxelBits = 3 * kBlockShift;
-constexpr int kBlockVoxels = 1 << kBlockVoxelBits;
+constexpr int kBlockVoxels = 1 << (3 * kBlockShift);
 static_assert(kBlockVoxels == 64, "one 64-bit occupancy mask per block");
 
 struct Voxel {  // 32 bytes: two per cache line
