@@ -38,8 +38,8 @@ int main(int argc, char** argv) {
   opt.stride = stride;
   cloud::LocalGlobalMap map(opt);
   fmt::print("| frames | local voxels (1 cm) | global voxels (5 cm) | map memory | removed as free | ms/frame | CPU ms/frame | "
-             "back-project | carve local | carve global | insert (both) | local alone | global alone | keyframe |\n");
-  fmt::print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+             "back-project | carve local | carve global | insert local | insert global | keyframe |\n");
+  fmt::print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   cloud::MapTimings last;
   double cpu_s = 0;  // process CPU time inside AddFrame (all threads)
   for (int i = 0; i < frames_total; ++i) {
@@ -51,11 +51,11 @@ int main(int argc, char** argv) {
       const auto s = map.stats();
       const cloud::MapTimings& t = s.seconds;
       auto ms = [&](double now, double before) { return 1e3 * (now - before) / every; };
-      fmt::print("| {} | {} | {} | {:.1f} MiB | {} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} |\n",
+      fmt::print("| {} | {} | {} | {:.1f} MiB | {} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} |\n",
                  i + 1, s.local_voxels, s.global_voxels, s.memory_bytes / 1048576.0, s.removed_free, ms(t.total(), last.total()),
                  1e3 * cpu_s / every,
                  ms(t.backproject, last.backproject), ms(t.carve_local, last.carve_local),
-                 ms(t.carve_global, last.carve_global), ms(t.insert, last.insert), ms(t.insert_local, last.insert_local),
+                 ms(t.carve_global, last.carve_global), ms(t.insert_local, last.insert_local),
                  ms(t.insert_global, last.insert_global), ms(t.keyframe, last.keyframe));
       last = t;
       cpu_s = 0;

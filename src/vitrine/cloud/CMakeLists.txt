@@ -15,3 +15,5 @@ if(TARGET vitrine_cloud_test)
 endif()
 # The normal search is one hot loop nest: -O3 (unrolling, vectorising), sqrt without errno.
 set_source_files_properties(normals.cc PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno")
+# The map update kernels (back-projection into runs, run insertion) likewise.
+set_source_files_properties(voxel_map.cc backproject.cc PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno")

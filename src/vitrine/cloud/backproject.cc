@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "vitrine/core/error.h"
@@ -99,60 +100,108 @@ PointCloud DepthToCloud(const cv::Mat& depth_in, const cv::Mat& color, const Pin
   return cloud;
 }
 
-void DepthToCloudInto(const cv::Mat& depth_in, const cv::Mat& color, const PinholeCamera& camera,
-                      const BackprojectOptions& options, const cv::Mat& mask,
-                      const Eigen::Isometry3d& world_from_camera, PointCloud& cloud) {
+DepthBackprojector::DepthBackprojector(const cv::Mat& depth, const cv::Mat& color, const PinholeCamera& camera,
+                                       const BackprojectOptions& options, const cv::Mat& mask,
+                                       const Eigen::Isometry3d& world_from_camera) {
   options.Check();
   camera.Check();
-  const cv::Mat depth = AsFloatDepth(depth_in);
-  CheckAux(depth, color, mask, "depth");
-  const bool with_color = options.colors && !color.empty();
-  const Eigen::Matrix3f R = world_from_camera.linear().cast<float>();
-  const Eigen::Vector3f t = world_from_camera.translation().cast<float>();
-  const float inv_fx = static_cast<float>(1.0 / camera.fx), inv_fy = static_cast<float>(1.0 / camera.fy);
-  const float cx = static_cast<float>(camera.cx), cy = static_cast<float>(camera.cy);
-  const float zmin = static_cast<float>(options.min_depth), zmax = static_cast<float>(options.max_depth);
+  depth_ = AsFloatDepth(depth);
+  CheckAux(depth_, color, mask, "depth");
+  if (options.colors) color_ = color;
+  mask_ = mask;
+  R_ = world_from_camera.linear().cast<float>();
+  t_ = world_from_camera.translation().cast<float>();
+  inv_fx_ = static_cast<float>(1.0 / camera.fx);
+  inv_fy_ = static_cast<float>(1.0 / camera.fy);
+  cx_ = static_cast<float>(camera.cx);
+  cy_ = static_cast<float>(camera.cy);
+  zmin_ = static_cast<float>(options.min_depth);
+  zmax_ = static_cast<float>(options.max_depth);
+  stride_ = options.stride;
+  rows_ = (depth_.rows + stride_ - 1) / stride_;
+}
+
+void DepthBackprojector::RowToWorld(int r, Row& out) const {
+  const int n = columns();
+  for (auto* a : {&out.x, &out.y, &out.z, &out.red, &out.green, &out.blue}) a->resize(n);
+  out.keep.resize(n);
+  const int v = r * stride_;
+  const float* z_row = depth_.ptr<float>(v);
+  const std::uint8_t* m_row = mask_.empty() ? nullptr : mask_.ptr<std::uint8_t>(v);
+  const float y_scale = (static_cast<float>(v) - cy_) * inv_fy_;
+  // Plain loops over arrays: the compiler vectorises them (stride 1).
+  float* X = out.x.data();
+  float* Y = out.y.data();
+  float* Z = out.z.data();
+  std::uint8_t* keep = out.keep.data();
+  const float r00 = R_(0, 0), r01 = R_(0, 1), r02 = R_(0, 2), r10 = R_(1, 0), r11 = R_(1, 1), r12 = R_(1, 2),
+              r20 = R_(2, 0), r21 = R_(2, 1), r22 = R_(2, 2);
+  const float t0 = t_.x(), t1 = t_.y(), t2 = t_.z();
+  for (int i = 0; i < n; ++i) {
+    const float z = z_row[i * stride_];
+    const float xc = (static_cast<float>(i * stride_) - cx_) * inv_fx_ * z, yc = y_scale * z;
+    X[i] = r00 * xc + r01 * yc + r02 * z + t0;
+    Y[i] = r10 * xc + r11 * yc + r12 * z + t1;
+    Z[i] = r20 * xc + r21 * yc + r22 * z + t2;
+    keep[i] = z >= zmin_ && z <= zmax_ && z > 0;  // also rejects NaN
+  }
+  if (m_row != nullptr) {
+    for (int i = 0; i < n; ++i) keep[i] &= m_row[i * stride_] != 0;
+  }
+  float* red = out.red.data();
+  float* green = out.green.data();
+  float* blue = out.blue.data();
+  if (color_.empty()) {
+    std::fill_n(red, n, 0.0f);
+    std::fill_n(green, n, 0.0f);
+    std::fill_n(blue, n, 0.0f);
+    return;
+  }
+  const std::uint8_t* c_row = color_.ptr<std::uint8_t>(v);
+  const int step = color_.channels() * stride_;
+  if (color_.channels() == 1) {
+    for (int i = 0; i < n; ++i) red[i] = green[i] = blue[i] = c_row[i * step];
+  } else {
+    for (int i = 0; i < n; ++i) {
+      blue[i] = c_row[i * step];
+      green[i] = c_row[i * step + 1];
+      red[i] = c_row[i * step + 2];
+    }
+  }
+}
+
+void DepthToCloudInto(const cv::Mat& depth, const cv::Mat& color, const PinholeCamera& camera,
+                      const BackprojectOptions& options, const cv::Mat& mask,
+                      const Eigen::Isometry3d& world_from_camera, PointCloud& cloud) {
+  const DepthBackprojector frame(depth, color, camera, options, mask, world_from_camera);
   cloud.normals.clear();
   // Two parallel passes over bands of rows: count each band's points, then write them at
   // their offsets. The order is row by row whatever the thread count.
-  const int rows = (depth.rows + options.stride - 1) / options.stride;
   constexpr int kBandRows = 16;
+  const int rows = frame.rows();
   const int bands = (rows + kBandRows - 1) / kBandRows;
-  auto keep = [&](const float* z_row, const std::uint8_t* m_row, int u) {
-    const float z = z_row[u];
-    return z >= zmin && z <= zmax && z > 0 && !(m_row && !m_row[u]);  // also rejects NaN
-  };
   std::vector<std::size_t> offset(bands + 1, 0);
   ParallelFor(bands, 0, [&](int begin, int end) {
     for (int b = begin; b < end; ++b) {
       std::size_t n = 0;
-      for (int r = b * kBandRows; r < std::min(rows, (b + 1) * kBandRows); ++r) {
-        const int v = r * options.stride;
-        const float* z_row = depth.ptr<float>(v);
-        const std::uint8_t* m_row = mask.empty() ? nullptr : mask.ptr<std::uint8_t>(v);
-        for (int u = 0; u < depth.cols; u += options.stride) n += keep(z_row, m_row, u);
-      }
+      for (int r = b * kBandRows; r < std::min(rows, (b + 1) * kBandRows); ++r) n += frame.CountRow(r);
       offset[b + 1] = n;
     }
   }, 4);
   for (int b = 0; b < bands; ++b) offset[b + 1] += offset[b];
   cloud.points.resize(offset[bands]);
-  cloud.colors.resize(with_color ? offset[bands] : 0);
+  cloud.colors.resize(frame.with_color() ? offset[bands] : 0);
   ParallelFor(bands, 0, [&](int begin, int end) {
     for (int b = begin; b < end; ++b) {
       std::size_t i = offset[b];
       for (int r = b * kBandRows; r < std::min(rows, (b + 1) * kBandRows); ++r) {
-        const int v = r * options.stride;
-        const float* z_row = depth.ptr<float>(v);
-        const std::uint8_t* m_row = mask.empty() ? nullptr : mask.ptr<std::uint8_t>(v);
-        const float y_scale = (static_cast<float>(v) - cy) * inv_fy;
-        for (int u = 0; u < depth.cols; u += options.stride) {
-          if (!keep(z_row, m_row, u)) continue;
-          const float z = z_row[u];
-          const Eigen::Vector3f p((static_cast<float>(u) - cx) * z * inv_fx, y_scale * z, z);
-          cloud.points[i] = R * p + t;
-          if (with_color) cloud.colors[i] = ColorAt(color, v, u);
-          ++i;
+        if (frame.with_color()) {
+          frame.ForEachInRow(r, [&](const Eigen::Vector3f& p, const Rgb& c) {
+            cloud.points[i] = p;
+            cloud.colors[i++] = c;
+          });
+        } else {
+          frame.ForEachInRow(r, [&](const Eigen::Vector3f& p, const Rgb&) { cloud.points[i++] = p; });
         }
       }
     }

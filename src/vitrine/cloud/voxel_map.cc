@@ -36,11 +36,16 @@ struct Voxel {  // 32 bytes: two per cache line
 };
 static_assert(sizeof(Voxel) == 32);
 
-struct Block {
+// A block's bookkeeping, apart from its voxels: the headers lie side by side, so the
+// free-space test's pass over all blocks (frustum, footprint) streams through them
+// instead of touching one scattered cache line per block.
+struct BlockHeader {  // 32 bytes
   std::uint64_t used = 0;      // bit per voxel in use
   std::uint64_t hit_now = 0;   // bit per voxel that already has its hit of frame `frame`
   std::uint32_t frame = 0;
-  Eigen::Vector3i origin;      // voxel coordinates of voxel 0
+  Eigen::Vector3i origin{0, 0, 0};  // voxel coordinates of voxel 0
+};
+struct BlockVoxels {
   std::array<Voxel, kBlockVoxels> voxel;
 };
 
@@ -72,24 +77,126 @@ inline CellBox UsedCellBox(std::uint64_t used) {
   return {{lo(xbits), lo(ybits), lo(zbits)}, {hi(xbits), hi(ybits), hi(zbits)}};
 }
 
-// Blocks in fixed pages: growing never moves (copies) the blocks already there, and a
-// page's memory is only touched as its blocks fill.
+// Block headers in one array, voxels in fixed pages: growing never moves (copies) the
+// voxels already there, and a page's memory is only touched as its blocks fill.
 class BlockStore {
  public:
   static constexpr std::size_t kPage = 64;
-  Block& operator[](std::size_t i) { return pages_[i / kPage][i % kPage]; }
-  const Block& operator[](std::size_t i) const { return pages_[i / kPage][i % kPage]; }
-  std::size_t size() const { return size_; }
-  std::size_t MemoryBytes() const { return pages_.size() * kPage * sizeof(Block) + pages_.capacity() * sizeof(void*); }
-  Block& Append() {
-    if (size_ == pages_.size() * kPage) pages_.push_back(std::make_unique<Block[]>(kPage));
-    return (*this)[size_++];
+  BlockHeader& header(std::size_t i) { return headers_[i]; }
+  const BlockHeader& header(std::size_t i) const { return headers_[i]; }
+  Voxel* voxels(std::size_t i) { return pages_[i / kPage][i % kPage].voxel.data(); }
+  const Voxel* voxels(std::size_t i) const { return pages_[i / kPage][i % kPage].voxel.data(); }
+  std::size_t size() const { return headers_.size(); }
+  std::size_t MemoryBytes() const {
+    return headers_.capacity() * sizeof(BlockHeader) + pages_.size() * kPage * sizeof(BlockVoxels) +
+           pages_.capacity() * sizeof(void*);
+  }
+  // A new block (header reset); returns its index.
+  std::uint32_t Append() {
+    if (headers_.size() == pages_.size() * kPage) pages_.push_back(std::make_unique_for_overwrite<BlockVoxels[]>(kPage));
+    headers_.emplace_back();
+    return static_cast<std::uint32_t>(headers_.size() - 1);
   }
 
  private:
-  std::vector<std::unique_ptr<Block[]>> pages_;
-  std::size_t size_ = 0;
+  std::vector<BlockHeader> headers_;
+  std::vector<std::unique_ptr<BlockVoxels[]>> pages_;
 };
+
+// Finds a voxel's block through a small direct-mapped cache in front of the hash map:
+// a frame's runs revisit the same few hundred blocks row after row.
+class BlockCache {
+ public:
+  static constexpr std::uint32_t kNone = CellMap::kNone;
+  BlockCache() { key_.fill(kNoKey); }
+  template <typename Lookup>
+  std::uint32_t Get(const Eigen::Vector3i& cell, Lookup&& lookup) {
+    const std::uint64_t key = PackCell(cell.x() >> kBlockShift, cell.y() >> kBlockShift, cell.z() >> kBlockShift);
+    const std::size_t i = (key * 0x9E3779B97F4A7C15ull) >> (64 - kBits);
+    if (key_[i] != key) {
+      key_[i] = key;
+      id_[i] = lookup(key);
+    }
+    return id_[i];
+  }
+
+ private:
+  static constexpr int kBits = 10;
+  static constexpr std::uint64_t kNoKey = ~0ull;  // PackCell never gives it
+  std::array<std::uint64_t, 1 << kBits> key_;
+  std::array<std::uint32_t, 1 << kBits> id_;
+};
+
+}  // namespace
+
+namespace detail {
+struct PointRun {
+  Eigen::Vector3i cell;   // voxel coordinates
+  Eigen::Vector3f sum;    // sum of the points
+  Eigen::Vector3f rgb;    // sum of their colours
+  float n;                // number of points
+};
+
+// Runs of a band of rows: filled in place (the last run is the open one), capacity kept
+// from frame to frame.
+class RunBuffer {
+ public:
+  void Reset(std::size_t capacity) {
+    if (capacity > capacity_) {
+      data_ = std::make_unique_for_overwrite<PointRun[]>(capacity);
+      block_ = std::make_unique_for_overwrite<std::uint32_t[]>(capacity);
+      capacity_ = capacity;
+    }
+    size_ = 0;
+    missing_blocks = true;
+  }
+  PointRun* data() const { return data_.get(); }
+  std::size_t size() const { return size_; }
+  std::size_t capacity() const { return capacity_; }
+  void Resize(std::size_t n) { size_ = n; }
+  // Each run's block in the map (VoxelMap::FindBlocks), CellMap::kNone where missing.
+  std::uint32_t* block() const { return block_.get(); }
+  bool missing_blocks = true;  // some run's block is missing (or not looked up yet)
+
+ private:
+  std::unique_ptr<PointRun[]> data_;
+  std::unique_ptr<std::uint32_t[]> block_;
+  std::size_t capacity_ = 0, size_ = 0;
+};
+}  // namespace detail
+
+namespace {
+using detail::PointRun;
+using detail::RunBuffer;
+
+// Appends points [0, n) of the arrays (kept where keep[i]) to `out` as runs: consecutive
+// points in one voxel are summed, so the map is touched once per run instead of once per
+// point (neighbouring pixels mostly share a voxel). Continues the run left open by the
+// previous call. Only every `step`-th point is used. Branch-free in the run test (it is taken about half the time): each
+// point is added to the open run or starts the next one, and the run is stored every time.
+void AppendRuns(const float* x, const float* y, const float* z, const float* red, const float* green, const float* blue,
+                const std::uint8_t* keep, int n, int step, float inv, RunBuffer& out) {
+  PointRun* const base = out.data();
+  std::ptrdiff_t last = static_cast<std::ptrdiff_t>(out.size()) - 1;
+  // The open run; a cell no point reaches when there is none.
+  PointRun run = last >= 0 ? base[last] : PointRun{{kMaxCellIndex, 0, 0}, {0, 0, 0}, {0, 0, 0}, 0};
+  constexpr float kLimit = kMaxCellIndex - 1;
+  for (int i = 0; i < n; i += step) {
+    if (!keep[i]) continue;
+    const float sx = x[i] * inv, sy = y[i] * inv, sz = z[i] * inv;
+    if (!(std::abs(sx) < kLimit && std::abs(sy) < kLimit && std::abs(sz) < kLimit)) continue;  // non-finite, off the grid
+    const Eigen::Vector3i cell(FloorInt(sx), FloorInt(sy), FloorInt(sz));
+    const bool same = (cell.x() == run.cell.x()) & (cell.y() == run.cell.y()) & (cell.z() == run.cell.z());
+    last += !same;
+    const float k = static_cast<float>(static_cast<int>(same));  // (a select would become a branch)
+    run.cell = cell;
+    run.sum = run.sum * k + Eigen::Vector3f(x[i], y[i], z[i]);
+    run.rgb = run.rgb * k + Eigen::Vector3f(red[i], green[i], blue[i]);
+    run.n = run.n * k + 1.0f;
+    base[last] = run;
+  }
+  out.Resize(static_cast<std::size_t>(last + 1));
+}
 
 }  // namespace
 
@@ -100,43 +207,43 @@ struct VoxelMap::Impl {
   std::size_t voxels = 0;
   std::uint32_t frame = 0;
 
-  // The id of the block holding voxel (x, y, z), created when missing.
-  std::uint32_t BlockFor(int x, int y, int z) {
-    const int bx = x >> kBlockShift, by = y >> kBlockShift, bz = z >> kBlockShift;
+  // The id of the block with key `key` (PackCell of block coordinates), created when missing.
+  std::uint32_t BlockFor(std::uint64_t key) {
     const std::uint32_t next = free_blocks.empty() ? static_cast<std::uint32_t>(blocks.size()) : free_blocks.back();
-    const std::uint32_t id = block_index.FindOrInsert(PackCell(bx, by, bz), next);
+    const std::uint32_t id = block_index.FindOrInsert(key, next);
     if (id == next) {
       if (free_blocks.empty()) {
         blocks.Append();
       } else {
         free_blocks.pop_back();
       }
-      Block& b = blocks[id];
-      b.used = 0;
-      b.hit_now = 0;
-      b.frame = 0;
-      b.origin = {bx * kBlockEdge, by * kBlockEdge, bz * kBlockEdge};
+      BlockHeader& b = blocks.header(id);
+      b = BlockHeader{};
+      b.origin = UnpackCell(key) * kBlockEdge;
     }
     return id;
   }
 
   void RemoveVoxel(std::uint32_t block_id, int slot) {
-    Block& b = blocks[block_id];
+    BlockHeader& b = blocks.header(block_id);
     b.used &= ~(1ull << slot);
     --voxels;
     if (b.used == 0) {  // an empty block is dropped: memory follows the map
-      block_index.Erase(PackCell(b.origin.x() >> kBlockShift, b.origin.y() >> kBlockShift, b.origin.z() >> kBlockShift));
+      block_index.Erase(KeyOf(b));
       free_blocks.push_back(block_id);
     }
+  }
+  static std::uint64_t KeyOf(const BlockHeader& b) {
+    return PackCell(b.origin.x() >> kBlockShift, b.origin.y() >> kBlockShift, b.origin.z() >> kBlockShift);
   }
 
   // Calls fn(block_id, slot, voxel) for every voxel, in block order.
   template <typename Fn>
   void ForEachVoxel(Fn&& fn) {
     for (std::uint32_t b = 0; b < blocks.size(); ++b) {
-      for (std::uint64_t m = blocks[b].used; m != 0; m &= m - 1) {
+      for (std::uint64_t m = blocks.header(b).used; m != 0; m &= m - 1) {
         const int slot = std::countr_zero(m);
-        fn(b, slot, blocks[b].voxel[slot]);
+        fn(b, slot, blocks.voxels(b)[slot]);
       }
     }
   }
@@ -148,11 +255,12 @@ struct VoxelMap::Impl {
     BlockStore kept;
     CellMap index(blocks.size() - free_blocks.size());
     for (std::uint32_t i = 0; i < blocks.size(); ++i) {
-      const Block& b = blocks[i];
+      const BlockHeader& b = blocks.header(i);
       if (b.used == 0) continue;
-      const auto id = static_cast<std::uint32_t>(kept.size());
-      kept.Append() = b;
-      index.FindOrInsert(PackCell(b.origin.x() >> kBlockShift, b.origin.y() >> kBlockShift, b.origin.z() >> kBlockShift), id);
+      const std::uint32_t id = kept.Append();
+      kept.header(id) = b;
+      std::copy_n(blocks.voxels(i), kBlockVoxels, kept.voxels(id));
+      index.FindOrInsert(KeyOf(b), id);
     }
     blocks = std::move(kept);
     block_index = std::move(index);
@@ -189,93 +297,114 @@ std::size_t VoxelMap::MemoryBytes() const {
 
 void VoxelMap::Insert(const std::vector<Eigen::Vector3f>& points, const std::vector<Rgb>& colors) {
   if (!colors.empty() && colors.size() != points.size()) throw InputError("map insert", "colour count differs from point count");
+  std::vector<RunBuffer> runs(1);
+  runs[0].Reset(points.size());
+  // Through the same kernel as frames, in chunks of structure-of-arrays.
+  constexpr int kChunk = 1024;
+  std::vector<float> soa(6 * kChunk);
+  std::vector<std::uint8_t> keep(kChunk, 1);
   const float inv = static_cast<float>(1.0 / options_.voxel_size);
+  for (std::size_t c0 = 0; c0 < points.size(); c0 += kChunk) {
+    const int n = static_cast<int>(std::min<std::size_t>(kChunk, points.size() - c0));
+    float* a = soa.data();
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector3f& p = points[c0 + i];
+      const Rgb c = colors.empty() ? Rgb{} : colors[c0 + i];
+      a[i] = p.x(), a[kChunk + i] = p.y(), a[2 * kChunk + i] = p.z();
+      a[3 * kChunk + i] = c.r, a[4 * kChunk + i] = c.g, a[5 * kChunk + i] = c.b;
+    }
+    AppendRuns(a, a + kChunk, a + 2 * kChunk, a + 3 * kChunk, a + 4 * kChunk, a + 5 * kChunk, keep.data(), n, 1, inv, runs[0]);
+  }
+  FindBlocks(runs[0]);
+  InsertRuns(runs, 0);
+}
+
+void VoxelMap::FindBlocks(RunBuffer& runs) const {
+  const Impl& im = *impl_;
+  BlockCache cache;
+  bool missing = false;
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    const std::uint32_t id = cache.Get(runs.data()[i].cell, [&](std::uint64_t key) { return im.block_index.Find(key); });
+    runs.block()[i] = id;
+    missing |= id == CellMap::kNone;
+  }
+  runs.missing_blocks = missing;
+}
+
+void VoxelMap::InsertRuns(const std::vector<RunBuffer>& lists, int threads) {
   const float cap = static_cast<float>(options_.max_count);
   const auto max_count = static_cast<std::uint16_t>(options_.max_count);
   Impl& im = *impl_;
   const std::uint32_t frame = ++im.frame;
-  // In chunks: first each point's block and slot are found (one hash lookup per run of
-  // points in one block); then the voxels are updated, each prefetched a few dozen points
-  // ahead. A frame touches megabytes of map, so the loads overlap instead of stalling.
-  // Consecutive points of one voxel (neighbouring pixels) are summed before it is touched.
-  constexpr std::size_t kChunk = 1024;
-  Block* block_of[kChunk];  // nullptr: point skipped (blocks never move during an insert)
-  std::uint8_t slot_of[kChunk];
-  Eigen::Vector3i last_block(kMaxCellIndex, kMaxCellIndex, kMaxCellIndex);
-  Block* block = nullptr;
-  const bool with_color = !colors.empty();
-  for (std::size_t c0 = 0; c0 < points.size(); c0 += kChunk) {
-    const std::size_t c1 = std::min(points.size(), c0 + kChunk);
-    for (std::size_t i = c0; i < c1; ++i) {
-      const Eigen::Vector3f s = points[i] * inv;
-      if (!(s.cwiseAbs().maxCoeff() < kMaxCellIndex - 1)) {  // non-finite or off the grid
-        block_of[i - c0] = nullptr;
-        continue;
+  // Blocks missing from the map (FindBlocks) are made first, on one thread (after the
+  // first frames of a place, few are new).
+  {
+    BlockCache cache;
+    for (const RunBuffer& list : lists) {
+      if (!list.missing_blocks) continue;
+      for (std::size_t i = 0; i < list.size(); ++i) {
+        std::uint32_t& id = list.block()[i];
+        if (id == CellMap::kNone) id = cache.Get(list.data()[i].cell, [&](std::uint64_t key) { return im.BlockFor(key); });
       }
-      const int x = FloorInt(s.x()), y = FloorInt(s.y()), z = FloorInt(s.z());
-      const Eigen::Vector3i bc(x >> kBlockShift, y >> kBlockShift, z >> kBlockShift);
-      if (bc != last_block) {
-        last_block = bc;
-        block = &im.blocks[im.BlockFor(x, y, z)];
-        __builtin_prefetch(&block->used, 1);
-      }
-      const int slot = SlotOf(x, y, z);
-      block_of[i - c0] = block;
-      slot_of[i - c0] = static_cast<std::uint8_t>(slot);
-      __builtin_prefetch(&block->voxel[slot], 1);
-    }
-    for (std::size_t i = c0; i < c1;) {
-      Block* const bp = block_of[i - c0];
-      if (bp == nullptr) {
-        ++i;
-        continue;
-      }
-      const int slot = slot_of[i - c0];
-      // The run of points in this voxel.
-      Eigen::Vector3f sum = points[i];
-      std::array<float, 3> rgb{0, 0, 0};
-      if (with_color) rgb = {static_cast<float>(colors[i].r), static_cast<float>(colors[i].g), static_cast<float>(colors[i].b)};
-      float count = 1;
-      std::size_t j = i + 1;
-      for (; j < c1 && block_of[j - c0] == bp && slot_of[j - c0] == slot; ++j) {
-        sum += points[j];
-        count += 1;
-        if (with_color) {
-          rgb[0] += colors[j].r;
-          rgb[1] += colors[j].g;
-          rgb[2] += colors[j].b;
-        }
-      }
-      i = j;
-      Block& b = *bp;
-      Voxel& v = b.voxel[slot];
-      const std::uint64_t bit = 1ull << slot;
-      if (!(b.used & bit)) {
-        b.used |= bit;
-        v = Voxel{Eigen::Vector3f::Zero(), 0, {0, 0, 0}, 0, 0};
-        ++im.voxels;
-      }
-      if (b.frame != frame) {
-        b.frame = frame;
-        b.hit_now = 0;
-      }
-      if (!(b.hit_now & bit)) {  // the voxel's first points of this frame
-        b.hit_now |= bit;
-        if (v.hits < max_count) ++v.hits;  // one hit per frame
-        // A running mean over at most `cap` points of earlier frames: old evidence fades, so
-        // the map can change. (Once per frame, not per point: no division on the point path.)
-        if (v.n > cap) {
-          const float k = cap / v.n;
-          v.sum *= k;
-          for (auto& c : v.rgb) c *= k;
-          v.n = cap;
-        }
-      }
-      v.sum += sum;
-      v.n += count;
-      for (int k = 0; k < 3; ++k) v.rgb[k] += rgb[k];
     }
   }
+  // Then the voxels are updated in two halves of the blocks, side by side: each block (and so
+  // each voxel) has one owner, which applies its runs in list order, so the map is the
+  // same whatever the thread count. Owners alternate every 4 blocks (headers sharing a
+  // cache line share the owner).
+  std::size_t added[2] = {0, 0};
+  ParallelFor(2, threads, [&](int begin, int end) {
+    for (int part = begin; part < end; ++part) {
+      std::size_t new_voxels = 0;
+      for (const RunBuffer& list : lists) {
+        const PointRun* runs = list.data();
+        const std::uint32_t* ids = list.block();
+        const std::size_t n = list.size();
+        constexpr std::size_t kAhead = 16;  // voxels prefetched this many runs ahead
+        for (std::size_t i = 0; i < n; ++i) {
+          if (i + kAhead < n && ((ids[i + kAhead] >> 2) & 1) == static_cast<std::uint32_t>(part)) {
+            const Eigen::Vector3i& c = runs[i + kAhead].cell;
+            __builtin_prefetch(im.blocks.voxels(ids[i + kAhead]) + SlotOf(c.x(), c.y(), c.z()), 1);
+          }
+          const std::uint32_t id = ids[i];
+          if (((id >> 2) & 1) != static_cast<std::uint32_t>(part)) continue;
+          const PointRun& run = runs[i];
+          BlockHeader& b = im.blocks.header(id);
+          const int slot = SlotOf(run.cell.x(), run.cell.y(), run.cell.z());
+          Voxel& v = im.blocks.voxels(id)[slot];
+          const std::uint64_t bit = 1ull << slot;
+          if (!(b.used & bit)) {
+            b.used |= bit;
+            v = Voxel{Eigen::Vector3f::Zero(), 0, {0, 0, 0}, 0, 0};
+            ++new_voxels;
+          }
+          if (b.frame != frame) {
+            b.frame = frame;
+            b.hit_now = 0;
+          }
+          // The voxel's first points of this frame give it its hit (one per frame; branch-free:
+          // whether a run is a voxel's first is a coin toss) ...
+          const int first = !(b.hit_now & bit);
+          b.hit_now |= bit;
+          v.hits = static_cast<std::uint16_t>(v.hits + (first & (v.hits < max_count)));
+          // ... and a running mean over at most `cap` points of earlier frames: old evidence
+          // fades, so the map can change. (Once per frame, not per point: no division on the
+          // point path.)
+          if (first & (v.n > cap)) {
+            const float k = cap / v.n;
+            v.sum *= k;
+            for (auto& c : v.rgb) c *= k;
+            v.n = cap;
+          }
+          v.sum += run.sum;
+          v.n += run.n;
+          for (int c = 0; c < 3; ++c) v.rgb[c] += run.rgb[c];
+        }
+      }
+      added[part] = new_voxels;
+    }
+  });
+  im.voxels += added[0] + added[1];
 }
 
 void PoolDepth(const cv::Mat& depth, const cv::Mat& mask, int w, PooledDepth& out) {
@@ -343,65 +472,90 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
   const float block_radius = vs * kBlockEdge * 0.8661f;  // half the block's diagonal, rounded up
   const int nb = static_cast<int>(im.blocks.size());
   std::vector<std::uint64_t> remove(nb, 0);  // per block: voxels to remove
-  ParallelFor(nb, 0, [&](int begin, int end) {
-    for (int bi = begin; bi < end; ++bi) {
-      Block& b = im.blocks[bi];
-      if (b.used == 0) continue;
-      // Voxel centroids lie inside their voxels, so inside the block's bounding sphere.
-      const Eigen::Vector3f centre = R * ((b.origin.cast<float>() + Eigen::Vector3f::Constant(kBlockEdge * 0.5f)) * vs) + t;
-      if (centre.z() < -block_radius) continue;
-      bool outside = false;
-      for (const auto& n : planes) outside |= n.dot(centre) < -block_radius;
-      if (outside) continue;
-      // No voxel of the block can be seen through when no depth in the footprint of its
-      // used cells lies beyond their nearest point by the margin: true of every block on
-      // the observed surface, which is most of a static map. (Centroids lie in their
-      // cells; the box of the used cells projects inside its corners' bounding rectangle.)
-      const CellBox box = UsedCellBox(b.used);
-      const Eigen::Vector3f c0 = R * ((b.origin + box.lo).cast<float>() * vs) + t;
-      const Eigen::Vector3f ex = R.col(0) * (vs * static_cast<float>(box.hi.x() - box.lo.x())),
-                            ey = R.col(1) * (vs * static_cast<float>(box.hi.y() - box.lo.y())),
-                            ez = R.col(2) * (vs * static_cast<float>(box.hi.z() - box.lo.z()));
-      float zmin = std::numeric_limits<float>::infinity();
-      float umin = zmin, vmin = zmin, umax = -zmin, vmax = -zmin;
-      for (int k = 0; k < 8; ++k) {
-        const Eigen::Vector3f q = c0 + ((k & 1) ? ex : Eigen::Vector3f::Zero()) + ((k & 2) ? ey : Eigen::Vector3f::Zero()) +
-                                  ((k & 4) ? ez : Eigen::Vector3f::Zero());
-        zmin = std::min(zmin, q.z());
-        const float iz = 1.0f / q.z();
-        umin = std::min(umin, q.x() * iz), umax = std::max(umax, q.x() * iz);
-        vmin = std::min(vmin, q.y() * iz), vmax = std::max(vmax, q.y() * iz);
-      }
-      if (zmin > 0.05f) {
-        const int u0 = std::max(0, static_cast<int>(std::floor(fx * umin + cx)));
-        const int u1 = std::min(pw - 1, static_cast<int>(std::floor(fx * umax + cx)));
-        const int v0 = std::max(0, static_cast<int>(std::floor(fy * vmin + cy)));
-        const int v1 = std::min(ph - 1, static_cast<int>(std::floor(fy * vmax + cy)));
-        if (u0 > u1 || v0 > v1) continue;  // outside the image
-        if ((u1 - u0 + 1) * (v1 - v0 + 1) <= 64) {
-          float far = 0;
-          for (int v = v0; v <= v1; ++v) {
-            const float* row = pooled.nearest.ptr<float>(v);
-            for (int u = u0; u <= u1; ++u) far = std::max(far, row[u]);
-          }
-          if (far <= zmin + margin) continue;
+  // Is any voxel of the block possibly seen through? (Else the block is skipped without
+  // touching its voxels.)
+  auto may_be_seen_through = [&](const BlockHeader& b) {
+    if (b.used == 0) return false;
+    // Voxel centroids lie inside their voxels, so inside the block's bounding sphere.
+    const Eigen::Vector3f centre = R * ((b.origin.cast<float>() + Eigen::Vector3f::Constant(kBlockEdge * 0.5f)) * vs) + t;
+    if (centre.z() < -block_radius) return false;
+    bool outside = false;
+    for (const auto& n : planes) outside |= n.dot(centre) < -block_radius;
+    if (outside) return false;
+    // No voxel of the block can be seen through when no depth in the footprint of its
+    // used cells lies beyond their nearest point by the margin: true of every block on
+    // the observed surface, which is most of a static map. (Centroids lie in their
+    // cells; the box of the used cells projects inside its corners' bounding rectangle.)
+    const CellBox box = UsedCellBox(b.used);
+    const Eigen::Vector3f c0 = R * ((b.origin + box.lo).cast<float>() * vs) + t;
+    const Eigen::Vector3f ex = R.col(0) * (vs * static_cast<float>(box.hi.x() - box.lo.x())),
+                          ey = R.col(1) * (vs * static_cast<float>(box.hi.y() - box.lo.y())),
+                          ez = R.col(2) * (vs * static_cast<float>(box.hi.z() - box.lo.z()));
+    float zmin = std::numeric_limits<float>::infinity();
+    float umin = zmin, vmin = zmin, umax = -zmin, vmax = -zmin;
+    for (int k = 0; k < 8; ++k) {
+      const Eigen::Vector3f q = c0 + ((k & 1) ? ex : Eigen::Vector3f::Zero()) + ((k & 2) ? ey : Eigen::Vector3f::Zero()) +
+                                ((k & 4) ? ez : Eigen::Vector3f::Zero());
+      zmin = std::min(zmin, q.z());
+      const float iz = 1.0f / q.z();
+      umin = std::min(umin, q.x() * iz), umax = std::max(umax, q.x() * iz);
+      vmin = std::min(vmin, q.y() * iz), vmax = std::max(vmax, q.y() * iz);
+    }
+    if (zmin > 0.05f) {
+      const int u0 = std::max(0, static_cast<int>(std::floor(fx * umin + cx)));
+      const int u1 = std::min(pw - 1, static_cast<int>(std::floor(fx * umax + cx)));
+      const int v0 = std::max(0, static_cast<int>(std::floor(fy * vmin + cy)));
+      const int v1 = std::min(ph - 1, static_cast<int>(std::floor(fy * vmax + cy)));
+      if (u0 > u1 || v0 > v1) return false;  // outside the image
+      if ((u1 - u0 + 1) * (v1 - v0 + 1) <= 64) {
+        float far = 0;
+        for (int v = v0; v <= v1; ++v) {
+          const float* row = pooled.nearest.ptr<float>(v);
+          for (int u = u0; u <= u1; ++u) far = std::max(far, row[u]);
         }
+        if (far <= zmin + margin) return false;
       }
-      for (std::uint64_t m = b.used; m != 0; m &= m - 1) {
-        const int slot = std::countr_zero(m);
-        Voxel& c = b.voxel[slot];
-        const Eigen::Vector3f p = R * (c.sum * (1.0f / c.n)) + t;
-        if (!(p.z() > 0)) continue;
-        const float inv_z = 1.0f / p.z();
-        const float fu = fx * p.x() * inv_z + cx, fv = fy * p.y() * inv_z + cy;
-        if (!(fu >= 0 && fv >= 0 && fu < pw && fv < ph)) continue;
-        const float d = pooled.nearest.ptr<float>(static_cast<int>(fv))[static_cast<int>(fu)];
-        if (!(d > 0)) continue;  // no depth, or masked
-        const float zq = p.z() - 0.4f;
-        const float sigma = 0.0012f + 0.0019f * zq * zq;
-        if (d > p.z() + std::max(margin, sigmas * sigma)) {  // the camera sees past this voxel: free now
-          if (c.misses < options_.max_count) ++c.misses;
-          if (c.misses >= options_.min_misses && c.misses > options_.miss_ratio * c.hits) remove[bi] |= 1ull << slot;
+    }
+    return true;
+  };
+  ParallelFor(nb, 0, [&](int begin, int end) {
+    // In sub-chunks: first the blocks to test are listed, then their voxels are tested
+    // with the voxels of the block after next prefetched (their loads were the cost: a
+    // frame's test visits ~10^5 voxels spread over the map).
+    constexpr int kSub = 256;
+    int tested[kSub];
+    for (int s0 = begin; s0 < end; s0 += kSub) {
+      int count = 0;
+      for (int bi = s0; bi < std::min(end, s0 + kSub); ++bi) {
+        if (may_be_seen_through(im.blocks.header(bi))) tested[count++] = bi;
+      }
+      auto prefetch = [&](int k) {
+        if (k >= count) return;
+        const Voxel* voxel = im.blocks.voxels(tested[k]);
+        for (std::uint64_t m = im.blocks.header(tested[k]).used; m != 0; m &= m - 1) __builtin_prefetch(voxel + std::countr_zero(m));
+      };
+      prefetch(0);
+      prefetch(1);
+      for (int k = 0; k < count; ++k) {
+        prefetch(k + 2);
+        const int bi = tested[k];
+        Voxel* const voxel = im.blocks.voxels(bi);
+        for (std::uint64_t m = im.blocks.header(bi).used; m != 0; m &= m - 1) {
+          const int slot = std::countr_zero(m);
+          Voxel& c = voxel[slot];
+          const Eigen::Vector3f p = R * (c.sum * (1.0f / c.n)) + t;
+          if (!(p.z() > 0)) continue;
+          const float inv_z = 1.0f / p.z();
+          const float fu = fx * p.x() * inv_z + cx, fv = fy * p.y() * inv_z + cy;
+          if (!(fu >= 0 && fv >= 0 && fu < pw && fv < ph)) continue;
+          const float d = pooled.nearest.ptr<float>(static_cast<int>(fv))[static_cast<int>(fu)];
+          if (!(d > 0)) continue;  // no depth, or masked
+          const float zq = p.z() - 0.4f;
+          const float sigma = 0.0012f + 0.0019f * zq * zq;
+          if (d > p.z() + std::max(margin, sigmas * sigma)) {  // the camera sees past this voxel: free now
+            if (c.misses < options_.max_count) ++c.misses;
+            if (c.misses >= options_.min_misses && c.misses > options_.miss_ratio * c.hits) remove[bi] |= 1ull << slot;
+          }
         }
       }
     }
@@ -450,13 +604,23 @@ void LocalGlobalMapOptions::Check() const {
   problems.Require(keyframe_distance > 0 && keyframe_angle_deg > 0, "keyframe thresholds must be > 0");
   problems.Require(max_depth > min_depth && min_depth >= 0, "need 0 <= min_depth < max_depth");
   problems.Require(stride >= 1, "stride must be >= 1");
+  problems.Require(global_stride >= 1, "global_stride must be >= 1");
   problems.ThrowIfAny();
 }
 
+struct LocalGlobalMap::Scratch {
+  std::vector<RunBuffer> local_runs, global_runs;  // per band of rows
+  std::vector<DepthBackprojector::Row> rows;         // per band: the row being made
+  PooledDepth pooled;
+};
+
 LocalGlobalMap::LocalGlobalMap(const LocalGlobalMapOptions& options)
-    : options_(options), local_(options.local), global_(options.global) {
+    : options_(options), local_(options.local), global_(options.global), scratch_(std::make_unique<Scratch>()) {
   options_.Check();
 }
+LocalGlobalMap::~LocalGlobalMap() = default;
+LocalGlobalMap::LocalGlobalMap(LocalGlobalMap&&) noexcept = default;
+LocalGlobalMap& LocalGlobalMap::operator=(LocalGlobalMap&&) noexcept = default;
 
 void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const PinholeCamera& camera,
                               const Eigen::Isometry3d& world_from_camera, const cv::Mat& mask) {
@@ -472,32 +636,60 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
   bp.min_depth = options_.min_depth;
   bp.max_depth = options_.max_depth;
   bp.stride = options_.stride;
-  DepthToCloudInto(depth, color, camera, bp, mask, world_from_camera, frame_points_);
-  const cv::Mat* depth_f = &depth;
-  if (depth.type() != CV_32F) {
-    depth.convertTo(depth_f_, CV_32F, depth.type() == CV_16U ? 1e-3 : 1.0);
-    depth_f = &depth_f_;
-  }
-  lap(sec.backproject);
+  const DepthBackprojector frame(depth, color, camera, bp, mask, world_from_camera);
+  Scratch& scratch = *scratch_;
+  // Free space first: the test needs only the depth and the map as it was, and the map
+  // must then not change until the frame's runs have found their blocks.
   if (options_.carve_free_space && stats_.frames > 0) {
-    PoolDepth(*depth_f, mask, options_.local.free_window, pooled_);
-    stats_.removed_free += local_.CarveFreeSpace(pooled_, camera, world_from_camera);
+    PoolDepth(frame.depth(), mask, options_.local.free_window, scratch.pooled);
+    stats_.removed_free += local_.CarveFreeSpace(scratch.pooled, camera, world_from_camera);
     lap(sec.carve_local);
     if (options_.global.free_window != options_.local.free_window) {
-      PoolDepth(*depth_f, mask, options_.global.free_window, pooled_);
+      PoolDepth(frame.depth(), mask, options_.global.free_window, scratch.pooled);
     }
-    stats_.removed_free += global_.CarveFreeSpace(pooled_, camera, world_from_camera);
+    stats_.removed_free += global_.CarveFreeSpace(scratch.pooled, camera, world_from_camera);
     lap(sec.carve_global);
   }
-  // The two maps are independent: each is updated by its own thread.
-  ParallelFor(2, 2, [&](int begin, int end) {
-    for (int k = begin; k < end; ++k) {
-      const auto start = Clock::now();
-      (k == 0 ? local_ : global_).Insert(frame_points_.points, frame_points_.colors);
-      (k == 0 ? sec.insert_local : sec.insert_global) += std::chrono::duration<double>(Clock::now() - start).count();
+  // Both maps' runs are built while back-projecting, and their blocks looked up, in
+  // parallel over bands of rows; the bands are fixed, so the maps are the same whatever
+  // the thread count.
+  constexpr int kBandRows = 16;
+  const int gs = options_.global_stride;
+  const int bands = (frame.rows() + kBandRows - 1) / kBandRows;
+  scratch.local_runs.resize(bands);
+  scratch.global_runs.resize(bands);
+  scratch.rows.resize(bands);
+  const float inv_local = static_cast<float>(1.0 / options_.local.voxel_size);
+  const float inv_global = static_cast<float>(1.0 / options_.global.voxel_size);
+  ParallelFor(bands, 0, [&](int begin, int end) {
+    for (int band = begin; band < end; ++band) {
+      const int r0 = band * kBandRows, r1 = std::min(frame.rows(), (band + 1) * kBandRows);
+      const std::size_t capacity = static_cast<std::size_t>(r1 - r0) * frame.columns();
+      RunBuffer& local = scratch.local_runs[band];
+      RunBuffer& global = scratch.global_runs[band];
+      local.Reset(capacity);
+      global.Reset(capacity);
+      DepthBackprojector::Row& row = scratch.rows[band];
+      for (int r = r0; r < r1; ++r) {
+        frame.RowToWorld(r, row);
+        const int n = frame.columns();
+        AppendRuns(row.x.data(), row.y.data(), row.z.data(), row.red.data(), row.green.data(), row.blue.data(),
+                   row.keep.data(), n, 1, inv_local, local);
+        if (r % gs == 0) {
+          AppendRuns(row.x.data(), row.y.data(), row.z.data(), row.red.data(), row.green.data(), row.blue.data(),
+                     row.keep.data(), n, gs, inv_global, global);
+        }
+      }
+      local_.FindBlocks(local);
+      global_.FindBlocks(global);
     }
   });
-  lap(sec.insert);
+  lap(sec.backproject);
+  // Each update is parallel inside (over halves of the map's blocks).
+  local_.InsertRuns(scratch.local_runs, 0);
+  lap(sec.insert_local);
+  global_.InsertRuns(scratch.global_runs, 0);
+  lap(sec.insert_global);
   ++stats_.frames;
   const Eigen::Isometry3d delta = keyframe_.inverse() * world_from_camera;
   const double angle = Eigen::AngleAxisd(delta.linear()).angle() * 180.0 / M_PI;

@@ -9,8 +9,12 @@
 // the voxel's pixel is clearly behind it, beyond the depth noise) collect misses and
 // are removed once misses outweigh hits and have been seen several times.
 //
-// Voxels live in hashed 4x4x4 blocks: a frame's points, in pixel order, need one hash
-// lookup per run of neighbouring pixels, and each point then updates its voxel directly.
+// Voxels live in hashed 4x4x4 blocks. A frame's points, in pixel order, are first summed
+// over runs of consecutive points in one voxel (neighbouring pixels); each run then
+// updates its voxel, in a block found through a small cache in front of the hash, and
+// two threads update the two halves of the blocks side by side. LocalGlobalMap builds
+// both maps' runs while back-projecting, in parallel over bands of rows, without
+// storing the frame's points. Results do not depend on the thread count.
 #include <Eigen/Geometry>
 #include <memory>
 #include <opencv2/core.hpp>
@@ -19,6 +23,10 @@
 #include "vitrine/core/camera.h"
 
 namespace vitrine::cloud {
+
+namespace detail {
+class RunBuffer;  // runs of consecutive points of one voxel, summed (voxel_map.cc)
+}
 
 struct VoxelMapOptions {
   double voxel_size = 0.01;     // metres
@@ -72,6 +80,13 @@ class VoxelMap {
   const VoxelMapOptions& options() const { return options_; }
 
  private:
+  friend class LocalGlobalMap;
+  // Looks up the block of every run (read only: several threads may call it at once).
+  void FindBlocks(detail::RunBuffer& runs) const;
+  // Adds the runs of the lists (their blocks looked up by FindBlocks since the map last
+  // changed), in order, as the points of one frame; up to `threads` threads (0: all).
+  void InsertRuns(const std::vector<detail::RunBuffer>& lists, int threads);
+
   struct Impl;
   VoxelMapOptions options_;
   std::unique_ptr<Impl> impl_;
@@ -85,18 +100,20 @@ struct LocalGlobalMapOptions {
   double keyframe_angle_deg = 15;   // ... or turned this much
   double min_depth = 0.1, max_depth = 4.0;
   int stride = 1;                   // pixel stride of the back-projection
+  // The global map takes every global_stride-th of those pixels (in u and v): its coarse
+  // voxels still get many points each (a 5 cm voxel spans 6 pixels at 4 m).
+  int global_stride = 2;
   bool carve_free_space = true;
   void Check() const;
 };
 
 // Seconds spent per stage of AddFrame, summed over frames.
 struct MapTimings {
-  double backproject = 0;   // depth -> world points
+  double backproject = 0;   // depth -> world points, summed per voxel over runs of pixels
   double carve_local = 0, carve_global = 0;    // free-space tests
-  double insert = 0;        // both maps' updates (wall time; they run side by side)
-  double insert_local = 0, insert_global = 0;  // each map's update alone (overlapping, not in total())
+  double insert_local = 0, insert_global = 0;  // the maps' updates from the frame's points
   double keyframe = 0;      // local-map cropping at new keyframes
-  double total() const { return backproject + carve_local + carve_global + insert + keyframe; }
+  double total() const { return backproject + carve_local + carve_global + insert_local + insert_global + keyframe; }
 };
 
 struct MapStats {
@@ -108,6 +125,9 @@ struct MapStats {
 class LocalGlobalMap {
  public:
   explicit LocalGlobalMap(const LocalGlobalMapOptions& options = {});
+  ~LocalGlobalMap();
+  LocalGlobalMap(LocalGlobalMap&&) noexcept;
+  LocalGlobalMap& operator=(LocalGlobalMap&&) noexcept;
 
   // Adds a depth frame (CV_32F metres) with optional colour (8-bit BGR) and person
   // mask (8-bit, 0 = person / ignore) at a known pose.
@@ -124,9 +144,8 @@ class LocalGlobalMap {
   VoxelMap local_, global_;
   Eigen::Isometry3d keyframe_ = Eigen::Isometry3d::Identity();
   MapStats stats_;
-  PointCloud frame_points_;  // reused between frames (no per-frame allocation)
-  cv::Mat depth_f_;
-  PooledDepth pooled_;
+  struct Scratch;  // per-frame buffers, reused between frames (no per-frame allocation)
+  std::unique_ptr<Scratch> scratch_;
 };
 
 }  // namespace vitrine::cloud

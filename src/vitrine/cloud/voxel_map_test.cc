@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <map>
+#include <tuple>
+
+#include "vitrine/cloud/backproject.h"
 #include "vitrine/core/error.h"
 
 namespace vitrine::cloud {
@@ -145,6 +149,67 @@ TEST(LocalGlobalMap, LocalMapFollowsTheKeyframeGlobalKeepsEverything) {
   LocalGlobalMapOptions bad;
   bad.local.voxel_size = -1;
   EXPECT_THROW(LocalGlobalMap{bad}, OptionsError);
+}
+
+// Voxel cell -> (centroid, colour) of a map's points.
+std::map<std::tuple<int, int, int>, std::pair<Eigen::Vector3f, Rgb>> ByCell(const PointCloud& c, double voxel) {
+  std::map<std::tuple<int, int, int>, std::pair<Eigen::Vector3f, Rgb>> out;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const Eigen::Vector3f s = c.points[i] / static_cast<float>(voxel);
+    out[{static_cast<int>(std::floor(s.x())), static_cast<int>(std::floor(s.y())), static_cast<int>(std::floor(s.z()))}] = {
+        c.points[i], c.colors[i]};
+  }
+  return out;
+}
+
+void ExpectSameMap(const PointCloud& got, const PointCloud& want, double voxel) {
+  const auto a = ByCell(got, voxel), b = ByCell(want, voxel);
+  ASSERT_EQ(a.size(), b.size());
+  ASSERT_EQ(a.size(), got.size());  // one centroid per voxel
+  for (auto ia = a.begin(), ib = b.begin(); ia != a.end(); ++ia, ++ib) {
+    ASSERT_EQ(ia->first, ib->first);
+    EXPECT_LT((ia->second.first - ib->second.first).norm(), 1e-5f);
+    EXPECT_EQ(ia->second.second, ib->second.second);
+  }
+}
+
+// The frame update builds runs of pixels while back-projecting, in parallel bands: the
+// maps must be what back-projecting the frame and inserting its points gives.
+TEST(LocalGlobalMap, FrameUpdateEqualsBackProjectionThenInsert) {
+  const PinholeCamera cam = Cam();
+  cv::Mat depth(120, 160, CV_32F), color(120, 160, CV_8UC3), keep(120, 160, CV_8U, cv::Scalar(255));
+  for (int v = 0; v < depth.rows; ++v) {
+    for (int u = 0; u < depth.cols; ++u) {
+      // A slanted wall with a bump, some holes and a masked patch.
+      const double bump = std::exp(-((u - 60) * (u - 60) + (v - 50) * (v - 50)) / 200.0);
+      depth.at<float>(v, u) = (u * 7 + v * 3) % 23 == 0 ? 0.0f : static_cast<float>(1.2 + 0.004 * u + 0.002 * v - 0.3 * bump);
+      color.at<cv::Vec3b>(v, u) = cv::Vec3b(static_cast<std::uint8_t>(u), static_cast<std::uint8_t>(v * 2),
+                                            static_cast<std::uint8_t>((u * v) % 251));
+    }
+  }
+  keep(cv::Rect(100, 70, 20, 30)).setTo(0);
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+  pose.linear() = Eigen::AngleAxisd(0.4, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
+  pose.translation() = Eigen::Vector3d(0.3, -0.2, 0.15);
+  for (int global_stride : {1, 2}) {
+    LocalGlobalMapOptions opt;
+    opt.carve_free_space = false;
+    opt.global_stride = global_stride;
+    LocalGlobalMap map(opt);
+    map.AddFrame(depth, color, cam, pose, keep);
+    BackprojectOptions bp;
+    bp.min_depth = opt.min_depth;
+    bp.max_depth = opt.max_depth;
+    VoxelMap local(opt.local), global(opt.global);
+    const PointCloud points = DepthToCloud(depth, color, cam, bp, keep, pose);
+    local.Insert(points.points, points.colors);
+    bp.stride = global_stride;
+    const PointCloud coarse = DepthToCloud(depth, color, cam, bp, keep, pose);
+    global.Insert(coarse.points, coarse.colors);
+    ASSERT_GT(local.size(), 3000u);
+    ExpectSameMap(map.local().ToPointCloud(), local.ToPointCloud(), opt.local.voxel_size);
+    ExpectSameMap(map.global().ToPointCloud(), global.ToPointCloud(), opt.global.voxel_size);
+  }
 }
 
 }  // namespace
