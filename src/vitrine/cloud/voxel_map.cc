@@ -1,5 +1,9 @@
 #include "vitrine/cloud/voxel_map.h"
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include <bit>
 #include <chrono>
 #include <cmath>
@@ -28,13 +32,55 @@ constexpr int kBlockMask = kBlockEdge - 1;
 constexpr int kBlockVoxels = 1 << (3 * kBlockShift);
 static_assert(kBlockVoxels == 64, "one 64-bit occupancy mask per block");
 
-struct Voxel {  // 32 bytes: two per cache line
-  Eigen::Vector3f sum;         // sum of positions (divided by `n`)
-  float n;                     // points summed (saturates, see Insert)
-  std::array<float, 3> rgb;    // sum of colours
-  std::uint16_t hits, misses;  // frames that saw a point in / through the voxel
+// 16 bytes, four per cache line: a frame's update and free-space test touch ~10^5
+// voxels spread over the map, and the lines they load were the cost.
+struct Voxel {
+  static constexpr float kUnit = 65536.0f;  // mean position, in 1/kUnit of the voxel edge
+  std::array<std::uint16_t, 3> mean;  // centroid within the voxel (running mean)
+  std::uint16_t n;                    // points the means stand for (capped, see InsertRuns)
+  std::array<std::uint16_t, 3> rgb;   // mean colour, 8.8 fixed point
+  std::uint8_t hits, misses;          // frames that saw a point in / through the voxel
 };
-static_assert(sizeof(Voxel) == 32);
+static_assert(sizeof(Voxel) == 16);
+
+// Folds a run into a voxel's means: lane k (mean x, y, z, -, r, g, b, -) becomes
+// round((old_k * w + add_k) / total), with the sums `add` already in the lanes' units.
+// Lanes 3 and 7 get n and hits/misses. SSE2 (x86-64 baseline) does the eight lanes at once;
+// the scalar path (other architectures) does the same arithmetic.
+inline void BlendVoxel(Voxel& v, const std::array<float, 8>& add, float w, float inv_total, std::uint16_t n,
+                       std::uint8_t hits) {
+#if defined(__SSE2__)
+  const __m128i raw = _mm_loadu_si128(reinterpret_cast<const __m128i*>(&v));
+  const __m128i zero = _mm_setzero_si128();
+  const __m128 wv = _mm_set1_ps(w), inv = _mm_set1_ps(inv_total), half = _mm_set1_ps(0.5f);
+  const __m128 top = _mm_set1_ps(65535.0f);
+  auto blend = [&](__m128i old_u16, const float* a) {
+    const __m128 old = _mm_cvtepi32_ps(old_u16);
+    __m128 t = _mm_add_ps(_mm_mul_ps(old, wv), _mm_loadu_ps(a));
+    t = _mm_add_ps(_mm_mul_ps(t, inv), half);
+    t = _mm_min_ps(_mm_max_ps(t, _mm_setzero_ps()), top);
+    return _mm_sub_epi32(_mm_cvttps_epi32(t), _mm_set1_epi32(32768));  // biased for the signed pack
+  };
+  const __m128i lo = blend(_mm_unpacklo_epi16(raw, zero), add.data());
+  const __m128i hi = blend(_mm_unpackhi_epi16(raw, zero), add.data() + 4);
+  __m128i out = _mm_xor_si128(_mm_packs_epi32(lo, hi), _mm_set1_epi16(static_cast<short>(0x8000)));
+  out = _mm_insert_epi16(out, n, 3);
+  out = _mm_insert_epi16(out, hits | (v.misses << 8), 7);
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(&v), out);
+#else
+  auto one = [&](std::uint16_t old, float a) {
+    float t = static_cast<float>(old) * w + a;
+    t = t * inv_total + 0.5f;
+    return static_cast<std::uint16_t>(std::min(std::max(t, 0.0f), 65535.0f));
+  };
+  for (int k = 0; k < 3; ++k) {
+    v.mean[k] = one(v.mean[k], add[k]);
+    v.rgb[k] = one(v.rgb[k], add[4 + k]);
+  }
+  v.n = n;
+  v.hits = hits;
+#endif
+}
 
 // A block's bookkeeping, apart from its voxels: the headers lie side by side, so the
 // free-space test's pass over all blocks (frustum, footprint) streams through them
@@ -150,12 +196,14 @@ class RunBuffer {
     size_ = 0;
     missing_blocks = true;
   }
-  PointRun* data() const { return data_.get(); }
+  PointRun* data() { return data_.get(); }
+  const PointRun* data() const { return data_.get(); }
   std::size_t size() const { return size_; }
   std::size_t capacity() const { return capacity_; }
   void Resize(std::size_t n) { size_ = n; }
   // Each run's block in the map (VoxelMap::FindBlocks), CellMap::kNone where missing.
-  std::uint32_t* block() const { return block_.get(); }
+  std::uint32_t* block() { return block_.get(); }
+  const std::uint32_t* block() const { return block_.get(); }
   bool missing_blocks = true;  // some run's block is missing (or not looked up yet)
 
  private:
@@ -233,6 +281,11 @@ struct VoxelMap::Impl {
       free_blocks.push_back(block_id);
     }
   }
+  // A voxel's centroid in world coordinates.
+  static Eigen::Vector3f Centroid(const Eigen::Vector3i& origin, int slot, const Voxel& v, float voxel_size) {
+    const Eigen::Vector3i cell = origin + Eigen::Vector3i(slot & kBlockMask, (slot >> kBlockShift) & kBlockMask, slot >> (2 * kBlockShift));
+    return (cell.cast<float>() + Eigen::Vector3f(v.mean[0], v.mean[1], v.mean[2]) * (1.0f / Voxel::kUnit)) * voxel_size;
+  }
   static std::uint64_t KeyOf(const BlockHeader& b) {
     return PackCell(b.origin.x() >> kBlockShift, b.origin.y() >> kBlockShift, b.origin.z() >> kBlockShift);
   }
@@ -277,7 +330,7 @@ void VoxelMapOptions::Check() const {
   problems.Require(free_window >= 1, "free_window must be >= 1");
   problems.Require(min_misses >= 1, "min_misses must be >= 1");
   problems.Require(min_hits >= 1, "min_hits must be >= 1");
-  problems.Require(max_count >= 1 && max_count <= 65535, "max_count must be in [1, 65535]");
+  problems.Require(max_count >= 1 && max_count <= 255, "max_count must be in [1, 255]");
   problems.Require(miss_ratio > 0, "miss_ratio must be > 0");
   problems.ThrowIfAny();
 }
@@ -319,6 +372,11 @@ void VoxelMap::Insert(const std::vector<Eigen::Vector3f>& points, const std::vec
   InsertRuns(runs, 0);
 }
 
+
+// The half of the blocks a block belongs to (see InsertRuns): every 4 blocks alternate,
+// so headers sharing a cache line share the half.
+inline int HalfOf(std::uint32_t block) { return static_cast<int>((block >> 2) & 1); }
+
 void VoxelMap::FindBlocks(RunBuffer& runs) const {
   const Impl& im = *impl_;
   BlockCache cache;
@@ -331,16 +389,17 @@ void VoxelMap::FindBlocks(RunBuffer& runs) const {
   runs.missing_blocks = missing;
 }
 
-void VoxelMap::InsertRuns(const std::vector<RunBuffer>& lists, int threads) {
+void VoxelMap::InsertRuns(std::vector<RunBuffer>& lists, int threads) {
   const float cap = static_cast<float>(options_.max_count);
-  const auto max_count = static_cast<std::uint16_t>(options_.max_count);
+  const int max_count = options_.max_count;
+  const float inv_voxel = static_cast<float>(1.0 / options_.voxel_size);
   Impl& im = *impl_;
   const std::uint32_t frame = ++im.frame;
   // Blocks missing from the map (FindBlocks) are made first, on one thread (after the
   // first frames of a place, few are new).
   {
     BlockCache cache;
-    for (const RunBuffer& list : lists) {
+    for (RunBuffer& list : lists) {
       if (!list.missing_blocks) continue;
       for (std::size_t i = 0; i < list.size(); ++i) {
         std::uint32_t& id = list.block()[i];
@@ -350,8 +409,7 @@ void VoxelMap::InsertRuns(const std::vector<RunBuffer>& lists, int threads) {
   }
   // Then the voxels are updated in two halves of the blocks, side by side: each block (and so
   // each voxel) has one owner, which applies its runs in list order, so the map is the
-  // same whatever the thread count. Owners alternate every 4 blocks (headers sharing a
-  // cache line share the owner).
+  // same whatever the thread count.
   std::size_t added[2] = {0, 0};
   ParallelFor(2, threads, [&](int begin, int end) {
     for (int part = begin; part < end; ++part) {
@@ -362,12 +420,12 @@ void VoxelMap::InsertRuns(const std::vector<RunBuffer>& lists, int threads) {
         const std::size_t n = list.size();
         constexpr std::size_t kAhead = 16;  // voxels prefetched this many runs ahead
         for (std::size_t i = 0; i < n; ++i) {
-          if (i + kAhead < n && ((ids[i + kAhead] >> 2) & 1) == static_cast<std::uint32_t>(part)) {
+          if (i + kAhead < n && HalfOf(ids[i + kAhead]) == part) {
             const Eigen::Vector3i& c = runs[i + kAhead].cell;
             __builtin_prefetch(im.blocks.voxels(ids[i + kAhead]) + SlotOf(c.x(), c.y(), c.z()), 1);
           }
           const std::uint32_t id = ids[i];
-          if (((id >> 2) & 1) != static_cast<std::uint32_t>(part)) continue;
+          if (HalfOf(id) != part) continue;
           const PointRun& run = runs[i];
           BlockHeader& b = im.blocks.header(id);
           const int slot = SlotOf(run.cell.x(), run.cell.y(), run.cell.z());
@@ -375,7 +433,7 @@ void VoxelMap::InsertRuns(const std::vector<RunBuffer>& lists, int threads) {
           const std::uint64_t bit = 1ull << slot;
           if (!(b.used & bit)) {
             b.used |= bit;
-            v = Voxel{Eigen::Vector3f::Zero(), 0, {0, 0, 0}, 0, 0};
+            v = Voxel{{0, 0, 0}, 0, {0, 0, 0}, 0, 0};
             ++new_voxels;
           }
           if (b.frame != frame) {
@@ -383,22 +441,23 @@ void VoxelMap::InsertRuns(const std::vector<RunBuffer>& lists, int threads) {
             b.hit_now = 0;
           }
           // The voxel's first points of this frame give it its hit (one per frame; branch-free:
-          // whether a run is a voxel's first is a coin toss) ...
+          // whether a run is a voxel's first is a coin toss), and its means stand for at most
+          // `cap` points of earlier frames: old evidence fades, so the map can change.
           const int first = !(b.hit_now & bit);
           b.hit_now |= bit;
-          v.hits = static_cast<std::uint16_t>(v.hits + (first & (v.hits < max_count)));
-          // ... and a running mean over at most `cap` points of earlier frames: old evidence
-          // fades, so the map can change. (Once per frame, not per point: no division on the
-          // point path.)
-          if (first & (v.n > cap)) {
-            const float k = cap / v.n;
-            v.sum *= k;
-            for (auto& c : v.rgb) c *= k;
-            v.n = cap;
+          const auto hits = static_cast<std::uint8_t>(v.hits + (first & (v.hits < max_count)));
+          const float n_old = static_cast<float>(v.n);
+          const float w = n_old - static_cast<float>(first) * std::max(0.0f, n_old - cap);  // (a select would branch)
+          const float total = w + run.n;
+          // The run's sums in the lanes' units: positions relative to the voxel's corner in
+          // 1/kUnit of its edge, colours in 1/256.
+          std::array<float, 8> add;
+          for (int c = 0; c < 3; ++c) {
+            add[c] = (run.sum[c] * inv_voxel - static_cast<float>(run.cell[c]) * run.n) * Voxel::kUnit;
+            add[4 + c] = run.rgb[c] * 256.0f;
           }
-          v.sum += run.sum;
-          v.n += run.n;
-          for (int c = 0; c < 3; ++c) v.rgb[c] += run.rgb[c];
+          add[3] = add[7] = 0;
+          BlendVoxel(v, add, w, 1.0f / total, static_cast<std::uint16_t>(std::min(total, 65535.0f)), hits);
         }
       }
       added[part] = new_voxels;
@@ -540,10 +599,11 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
         prefetch(k + 2);
         const int bi = tested[k];
         Voxel* const voxel = im.blocks.voxels(bi);
+        const Eigen::Vector3i b_origin = im.blocks.header(bi).origin;
         for (std::uint64_t m = im.blocks.header(bi).used; m != 0; m &= m - 1) {
           const int slot = std::countr_zero(m);
           Voxel& c = voxel[slot];
-          const Eigen::Vector3f p = R * (c.sum * (1.0f / c.n)) + t;
+          const Eigen::Vector3f p = R * im.Centroid(b_origin, slot, c, vs) + t;
           if (!(p.z() > 0)) continue;
           const float inv_z = 1.0f / p.z();
           const float fu = fx * p.x() * inv_z + cx, fv = fy * p.y() * inv_z + cy;
@@ -553,7 +613,7 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
           const float zq = p.z() - 0.4f;
           const float sigma = 0.0012f + 0.0019f * zq * zq;
           if (d > p.z() + std::max(margin, sigmas * sigma)) {  // the camera sees past this voxel: free now
-            if (c.misses < options_.max_count) ++c.misses;
+            if (c.misses < options_.max_count) ++c.misses;  // (max_count <= 255)
             if (c.misses >= options_.min_misses && c.misses > options_.miss_ratio * c.hits) remove[bi] |= 1ull << slot;
           }
         }
@@ -574,8 +634,9 @@ std::size_t VoxelMap::KeepWithin(const Eigen::Vector3f& centre, double radius) {
   Impl& im = *impl_;
   const float r2 = static_cast<float>(radius * radius);
   std::size_t removed = 0;
+  const float vs = static_cast<float>(options_.voxel_size);
   im.ForEachVoxel([&](std::uint32_t b, int slot, const Voxel& v) {
-    if ((v.sum / v.n - centre).squaredNorm() > r2) {
+    if ((im.Centroid(im.blocks.header(b).origin, slot, v, vs) - centre).squaredNorm() > r2) {
       im.RemoveVoxel(b, slot);
       ++removed;
     }
@@ -586,12 +647,12 @@ std::size_t VoxelMap::KeepWithin(const Eigen::Vector3f& centre, double radius) {
 
 PointCloud VoxelMap::ToPointCloud() const {
   PointCloud out;
-  impl_->ForEachVoxel([&](std::uint32_t, int, const Voxel& v) {
+  const float vs = static_cast<float>(options_.voxel_size);
+  impl_->ForEachVoxel([&](std::uint32_t b, int slot, const Voxel& v) {
     if (v.hits < options_.min_hits) return;
-    out.points.push_back(v.sum / v.n);
-    out.colors.push_back({static_cast<std::uint8_t>(std::lround(v.rgb[0] / v.n)),
-                          static_cast<std::uint8_t>(std::lround(v.rgb[1] / v.n)),
-                          static_cast<std::uint8_t>(std::lround(v.rgb[2] / v.n))});
+    out.points.push_back(impl_->Centroid(impl_->blocks.header(b).origin, slot, v, vs));
+    out.colors.push_back({static_cast<std::uint8_t>((v.rgb[0] + 128) >> 8), static_cast<std::uint8_t>((v.rgb[1] + 128) >> 8),
+                          static_cast<std::uint8_t>((v.rgb[2] + 128) >> 8)});
   });
   return out;
 }

@@ -2,8 +2,8 @@
 // Incremental point maps with bounded memory: a high-resolution local map around
 // the current keyframe and a low-resolution global map over everything seen.
 //
-// Each map is a hash of voxels holding a running centroid, mean colour and hit /
-// miss counts, so memory grows with the volume observed, never with the number
+// Each map is a hash of voxels holding a running centroid (to 1/65536 of the voxel
+// edge), mean colour and hit / miss counts, 16 bytes a voxel, so memory grows with the volume observed, never with the number
 // of frames. Moving objects are kept out twice over: pixels under a person mask
 // never enter, and voxels that later frames see through (the measured depth around
 // the voxel's pixel is clearly behind it, beyond the depth noise) collect misses and
@@ -38,7 +38,9 @@ struct VoxelMapOptions {
   int free_window = 4;          // the window (pixels, square); also the ray sampling step
   int min_hits = 1;             // voxels with fewer hits are not output
   int min_misses = 2;           // a voxel must be seen free at least this often before removal
-  int max_count = 1000;         // hit/miss counts saturate here (keeps old evidence revisable)
+  // Hit/miss counts saturate here, and a voxel's centroid and colour stand for at most
+  // this many points of earlier frames: old evidence stays revisable. At most 255.
+  int max_count = 255;
   double miss_ratio = 1.0;      // removed when misses > miss_ratio * hits
   void Check() const;
 };
@@ -85,7 +87,7 @@ class VoxelMap {
   void FindBlocks(detail::RunBuffer& runs) const;
   // Adds the runs of the lists (their blocks looked up by FindBlocks since the map last
   // changed), in order, as the points of one frame; up to `threads` threads (0: all).
-  void InsertRuns(const std::vector<detail::RunBuffer>& lists, int threads);
+  void InsertRuns(std::vector<detail::RunBuffer>& lists, int threads);
 
   struct Impl;
   VoxelMapOptions options_;
