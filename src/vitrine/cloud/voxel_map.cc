@@ -44,25 +44,26 @@ struct Voxel {
 static_assert(sizeof(Voxel) == 16);
 
 // Folds a run into a voxel's means: lane k (mean x, y, z, -, r, g, b, -) becomes
-// round((old_k * w + add_k) / total), with the sums `add` already in the lanes' units.
-// Lanes 3 and 7 get n and hits/misses. SSE2 (x86-64 baseline) does the eight lanes at once;
-// the scalar path (other architectures) does the same arithmetic.
-inline void BlendVoxel(Voxel& v, const std::array<float, 8>& add, float w, float inv_total, std::uint16_t n,
-                       std::uint8_t hits) {
+// round((old_k * w + add_k) / total), with the run's sums `add` already in the lanes'
+// units; lanes 3 and 7 get n and hits/misses. SSE2 (the x86-64 baseline) does the eight
+// lanes at once; the scalar path (other architectures) does the same arithmetic.
+inline void BlendVoxel(Voxel& v, const Eigen::Vector3f& add_mean, const Eigen::Vector3f& add_rgb, float w, float inv_total,
+                       std::uint16_t n, std::uint8_t hits) {
 #if defined(__SSE2__)
   const __m128i raw = _mm_loadu_si128(reinterpret_cast<const __m128i*>(&v));
   const __m128i zero = _mm_setzero_si128();
   const __m128 wv = _mm_set1_ps(w), inv = _mm_set1_ps(inv_total), half = _mm_set1_ps(0.5f);
   const __m128 top = _mm_set1_ps(65535.0f);
-  auto blend = [&](__m128i old_u16, const float* a) {
+  auto blend = [&](__m128i old_u16, __m128 add) {
     const __m128 old = _mm_cvtepi32_ps(old_u16);
-    __m128 t = _mm_add_ps(_mm_mul_ps(old, wv), _mm_loadu_ps(a));
+    __m128 t = _mm_add_ps(_mm_mul_ps(old, wv), add);
     t = _mm_add_ps(_mm_mul_ps(t, inv), half);
     t = _mm_min_ps(_mm_max_ps(t, _mm_setzero_ps()), top);
     return _mm_sub_epi32(_mm_cvttps_epi32(t), _mm_set1_epi32(32768));  // biased for the signed pack
   };
-  const __m128i lo = blend(_mm_unpacklo_epi16(raw, zero), add.data());
-  const __m128i hi = blend(_mm_unpackhi_epi16(raw, zero), add.data() + 4);
+  // (Built in registers: a vector load of values just stored one by one stalls.)
+  const __m128i lo = blend(_mm_unpacklo_epi16(raw, zero), _mm_setr_ps(add_mean.x(), add_mean.y(), add_mean.z(), 0.0f));
+  const __m128i hi = blend(_mm_unpackhi_epi16(raw, zero), _mm_setr_ps(add_rgb.x(), add_rgb.y(), add_rgb.z(), 0.0f));
   __m128i out = _mm_xor_si128(_mm_packs_epi32(lo, hi), _mm_set1_epi16(static_cast<short>(0x8000)));
   out = _mm_insert_epi16(out, n, 3);
   out = _mm_insert_epi16(out, hits | (v.misses << 8), 7);
@@ -74,8 +75,8 @@ inline void BlendVoxel(Voxel& v, const std::array<float, 8>& add, float w, float
     return static_cast<std::uint16_t>(std::min(std::max(t, 0.0f), 65535.0f));
   };
   for (int k = 0; k < 3; ++k) {
-    v.mean[k] = one(v.mean[k], add[k]);
-    v.rgb[k] = one(v.rgb[k], add[4 + k]);
+    v.mean[k] = one(v.mean[k], add_mean[k]);
+    v.rgb[k] = one(v.rgb[k], add_rgb[k]);
   }
   v.n = n;
   v.hits = hits;
@@ -451,13 +452,8 @@ void VoxelMap::InsertRuns(std::vector<RunBuffer>& lists, int threads) {
           const float total = w + run.n;
           // The run's sums in the lanes' units: positions relative to the voxel's corner in
           // 1/kUnit of its edge, colours in 1/256.
-          std::array<float, 8> add;
-          for (int c = 0; c < 3; ++c) {
-            add[c] = (run.sum[c] * inv_voxel - static_cast<float>(run.cell[c]) * run.n) * Voxel::kUnit;
-            add[4 + c] = run.rgb[c] * 256.0f;
-          }
-          add[3] = add[7] = 0;
-          BlendVoxel(v, add, w, 1.0f / total, static_cast<std::uint16_t>(std::min(total, 65535.0f)), hits);
+          const Eigen::Vector3f add_mean = (run.sum * inv_voxel - run.cell.cast<float>() * run.n) * Voxel::kUnit;
+          BlendVoxel(v, add_mean, run.rgb * 256.0f, w, 1.0f / total, static_cast<std::uint16_t>(std::min(total, 65535.0f)), hits);
         }
       }
       added[part] = new_voxels;
@@ -579,7 +575,7 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
   };
   ParallelFor(nb, 0, [&](int begin, int end) {
     // In sub-chunks: first the blocks to test are listed, then their voxels are tested
-    // with the voxels of the block after next prefetched (their loads were the cost: a
+    // with the voxels of a few blocks ahead prefetched (their loads were the cost: a
     // frame's test visits ~10^5 voxels spread over the map).
     constexpr int kSub = 256;
     int tested[kSub];
@@ -588,15 +584,18 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
       for (int bi = s0; bi < std::min(end, s0 + kSub); ++bi) {
         if (may_be_seen_through(im.blocks.header(bi))) tested[count++] = bi;
       }
-      auto prefetch = [&](int k) {
+      auto prefetch = [&](int k) {  // the cache lines (4 voxels each) holding used voxels
         if (k >= count) return;
         const Voxel* voxel = im.blocks.voxels(tested[k]);
-        for (std::uint64_t m = im.blocks.header(tested[k]).used; m != 0; m &= m - 1) __builtin_prefetch(voxel + std::countr_zero(m));
+        const std::uint64_t used = im.blocks.header(tested[k]).used;
+        for (int line = 0; line < kBlockVoxels / 4; ++line) {
+          if ((used >> (4 * line)) & 0xF) __builtin_prefetch(voxel + 4 * line);
+        }
       };
-      prefetch(0);
-      prefetch(1);
+      constexpr int kAhead = 3;  // blocks
+      for (int k = 0; k < kAhead; ++k) prefetch(k);
       for (int k = 0; k < count; ++k) {
-        prefetch(k + 2);
+        prefetch(k + kAhead);
         const int bi = tested[k];
         Voxel* const voxel = im.blocks.voxels(bi);
         const Eigen::Vector3i b_origin = im.blocks.header(bi).origin;
