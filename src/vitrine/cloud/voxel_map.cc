@@ -218,11 +218,12 @@ namespace {
 using detail::PointRun;
 using detail::RunBuffer;
 
-// Appends points [0, n) of the arrays (kept where keep[i]) to `out` as runs: consecutive
-// points in one voxel are summed, so the map is touched once per run instead of once per
-// point (neighbouring pixels mostly share a voxel). Continues the run left open by the
-// previous call. Only every `step`-th point is used. Branch-free in the run test (it is taken about half the time): each
-// point is added to the open run or starts the next one, and the run is stored every time.
+// Appends every step-th of points [0, n) of the arrays (those kept, keep[i] != 0) to
+// `out` as runs: consecutive points in one voxel are summed, so the map is touched once
+// per run instead of once per point (neighbouring pixels mostly share a voxel). Continues
+// the run left open by the previous call. Branch-free in the run test (which goes either
+// way about half the time): each point is added to the open run or starts the next one,
+// and the run is stored every time.
 void AppendRuns(const float* x, const float* y, const float* z, const float* red, const float* green, const float* blue,
                 const std::uint8_t* keep, int n, int step, float inv, RunBuffer& out) {
   PointRun* const base = out.data();
@@ -246,6 +247,10 @@ void AppendRuns(const float* x, const float* y, const float* z, const float* red
   }
   out.Resize(static_cast<std::size_t>(last + 1));
 }
+
+// The half of the blocks a block belongs to (see InsertRuns): every 4 blocks alternate,
+// so headers sharing a cache line share the half.
+inline int HalfOf(std::uint32_t block) { return static_cast<int>((block >> 2) & 1); }
 
 }  // namespace
 
@@ -372,11 +377,6 @@ void VoxelMap::Insert(const std::vector<Eigen::Vector3f>& points, const std::vec
   FindBlocks(runs[0]);
   InsertRuns(runs, 0);
 }
-
-
-// The half of the blocks a block belongs to (see InsertRuns): every 4 blocks alternate,
-// so headers sharing a cache line share the half.
-inline int HalfOf(std::uint32_t block) { return static_cast<int>((block >> 2) & 1); }
 
 void VoxelMap::FindBlocks(RunBuffer& runs) const {
   const Impl& im = *impl_;
