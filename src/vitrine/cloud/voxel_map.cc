@@ -492,14 +492,14 @@ void PoolDepth(const cv::Mat& depth, const cv::Mat& mask, int w, PooledDepth& ou
 }
 
 std::size_t VoxelMap::CarveFreeSpace(const cv::Mat& depth, const PinholeCamera& camera,
-                                     const Eigen::Isometry3d& world_from_camera, const cv::Mat& mask) {
+                                     const Eigen::Isometry3d& world_from_camera, const cv::Mat& mask, bool after_insert) {
   PooledDepth pooled;
   PoolDepth(depth, mask, options_.free_window, pooled);
-  return CarveFreeSpace(pooled, camera, world_from_camera);
+  return CarveFreeSpace(pooled, camera, world_from_camera, after_insert);
 }
 
 std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCamera& camera,
-                                     const Eigen::Isometry3d& world_from_camera) {
+                                     const Eigen::Isometry3d& world_from_camera, bool after_insert) {
   // The test uses the depth pooled into blocks keeping the *nearest* sample (0 when any
   // sample is missing or masked): a voxel is seen free only when every ray near its
   // pixel passes well behind it. Per-pixel tests removed voxels at depth edges (a
@@ -527,10 +527,16 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
   const float block_radius = vs * kBlockEdge * 0.8661f;  // half the block's diagonal, rounded up
   const int nb = static_cast<int>(im.blocks.size());
   std::vector<std::uint64_t> remove(nb, 0);  // per block: voxels to remove
-  // Is any voxel of the block possibly seen through? (Else the block is skipped without
-  // touching its voxels.)
+  // The voxels of a block to test: all, or those the last insert did not hit.
+  const std::uint32_t last_insert = im.frame;
+  auto candidates = [&](const BlockHeader& b) {
+    return after_insert && b.frame == last_insert ? b.used & ~b.hit_now : b.used;
+  };
+  // Is any candidate voxel of the block possibly seen through? (Else the block is skipped
+  // without touching its voxels.)
   auto may_be_seen_through = [&](const BlockHeader& b) {
-    if (b.used == 0) return false;
+    const std::uint64_t test = candidates(b);
+    if (test == 0) return false;
     // Voxel centroids lie inside their voxels, so inside the block's bounding sphere.
     const Eigen::Vector3f centre = R * ((b.origin.cast<float>() + Eigen::Vector3f::Constant(kBlockEdge * 0.5f)) * vs) + t;
     if (centre.z() < -block_radius) return false;
@@ -541,7 +547,7 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
     // used cells lies beyond their nearest point by the margin: true of every block on
     // the observed surface, which is most of a static map. (Centroids lie in their
     // cells; the box of the used cells projects inside its corners' bounding rectangle.)
-    const CellBox box = UsedCellBox(b.used);
+    const CellBox box = UsedCellBox(test);
     const Eigen::Vector3f c0 = R * ((b.origin + box.lo).cast<float>() * vs) + t;
     const Eigen::Vector3f ex = R.col(0) * (vs * static_cast<float>(box.hi.x() - box.lo.x())),
                           ey = R.col(1) * (vs * static_cast<float>(box.hi.y() - box.lo.y())),
@@ -587,7 +593,7 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
       auto prefetch = [&](int k) {  // the cache lines (4 voxels each) holding used voxels
         if (k >= count) return;
         const Voxel* voxel = im.blocks.voxels(tested[k]);
-        const std::uint64_t used = im.blocks.header(tested[k]).used;
+        const std::uint64_t used = candidates(im.blocks.header(tested[k]));
         for (int line = 0; line < kBlockVoxels / 4; ++line) {
           if ((used >> (4 * line)) & 0xF) __builtin_prefetch(voxel + 4 * line);
         }
@@ -599,7 +605,7 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
         const int bi = tested[k];
         Voxel* const voxel = im.blocks.voxels(bi);
         const Eigen::Vector3i b_origin = im.blocks.header(bi).origin;
-        for (std::uint64_t m = im.blocks.header(bi).used; m != 0; m &= m - 1) {
+        for (std::uint64_t m = candidates(im.blocks.header(bi)); m != 0; m &= m - 1) {
           const int slot = std::countr_zero(m);
           Voxel& c = voxel[slot];
           const Eigen::Vector3f p = R * im.Centroid(b_origin, slot, c, vs) + t;
@@ -698,18 +704,6 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
   bp.stride = options_.stride;
   const DepthBackprojector frame(depth, color, camera, bp, mask, world_from_camera);
   Scratch& scratch = *scratch_;
-  // Free space first: the test needs only the depth and the map as it was, and the map
-  // must then not change until the frame's runs have found their blocks.
-  if (options_.carve_free_space && stats_.frames > 0) {
-    PoolDepth(frame.depth(), mask, options_.local.free_window, scratch.pooled);
-    stats_.removed_free += local_.CarveFreeSpace(scratch.pooled, camera, world_from_camera);
-    lap(sec.carve_local);
-    if (options_.global.free_window != options_.local.free_window) {
-      PoolDepth(frame.depth(), mask, options_.global.free_window, scratch.pooled);
-    }
-    stats_.removed_free += global_.CarveFreeSpace(scratch.pooled, camera, world_from_camera);
-    lap(sec.carve_global);
-  }
   // Both maps' runs are built while back-projecting, and their blocks looked up, in
   // parallel over bands of rows; the bands are fixed, so the maps are the same whatever
   // the thread count.
@@ -750,6 +744,18 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
   lap(sec.insert_local);
   global_.InsertRuns(scratch.global_runs, 0);
   lap(sec.insert_global);
+  // Then free space, testing only voxels this frame did not hit: the frame does not see
+  // through what it sees, and what it sees is most of what is in view.
+  if (options_.carve_free_space && stats_.frames > 0) {
+    PoolDepth(frame.depth(), mask, options_.local.free_window, scratch.pooled);
+    stats_.removed_free += local_.CarveFreeSpace(scratch.pooled, camera, world_from_camera, true);
+    lap(sec.carve_local);
+    if (options_.global.free_window != options_.local.free_window) {
+      PoolDepth(frame.depth(), mask, options_.global.free_window, scratch.pooled);
+    }
+    stats_.removed_free += global_.CarveFreeSpace(scratch.pooled, camera, world_from_camera, true);
+    lap(sec.carve_global);
+  }
   ++stats_.frames;
   const Eigen::Isometry3d delta = keyframe_.inverse() * world_from_camera;
   const double angle = Eigen::AngleAxisd(delta.linear()).angle() * 180.0 / M_PI;

@@ -66,13 +66,16 @@ class VoxelMap {
   void Insert(const std::vector<Eigen::Vector3f>& points, const std::vector<Rgb>& colors);
   // Free-space test of every voxel against a depth frame (CV_32F metres): voxels
   // seen through collect a miss. Pixels where `mask` is 0 are ignored (a person in
-  // front does not make voxels free). Returns the number of voxels removed.
+  // front does not make voxels free). With `after_insert`, the voxels the last Insert
+  // hit are not tested: call it so after inserting the same frame's points (what a frame
+  // sees occupied it does not also see through, and those voxels are most of what is in
+  // view). Returns the number of voxels removed.
   std::size_t CarveFreeSpace(const cv::Mat& depth, const PinholeCamera& camera, const Eigen::Isometry3d& world_from_camera,
-                             const cv::Mat& mask = {});
+                             const cv::Mat& mask = {}, bool after_insert = false);
   // The same with the frame already pooled (pooled.window is used instead of
   // options().free_window), so several maps can share one pooling.
   std::size_t CarveFreeSpace(const PooledDepth& pooled, const PinholeCamera& camera,
-                             const Eigen::Isometry3d& world_from_camera);
+                             const Eigen::Isometry3d& world_from_camera, bool after_insert = false);
   // Drops voxels farther than `radius` from `centre`; returns how many.
   std::size_t KeepWithin(const Eigen::Vector3f& centre, double radius);
 
