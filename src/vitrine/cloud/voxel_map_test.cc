@@ -67,6 +67,35 @@ TEST(VoxelMap, CentroidsHitsPerFrameAndBoundedWeight) {
   EXPECT_NEAR(c.points[first].x(), 0.09f, 1e-3f);
 }
 
+TEST(VoxelMap, CarvingAfterAnInsertSkipsTheVoxelsItHit) {
+  VoxelMapOptions opt;
+  opt.voxel_size = 0.02;
+  opt.min_misses = 1;
+  opt.miss_ratio = 0.5;  // one miss outweighs one hit
+  opt.free_window = 1;
+  // A patch at 1 m straight ahead; the depth frame sees the wall at 2 m behind it.
+  std::vector<Eigen::Vector3f> patch, elsewhere;
+  for (int i = -5; i <= 5; ++i) {
+    for (int j = -5; j <= 5; ++j) patch.emplace_back(0.01f * i, 0.01f * j, 1.0f);
+  }
+  elsewhere.emplace_back(5.0f, 5.0f, -3.0f);  // behind the camera: never tested
+  const cv::Mat depth(120, 160, CV_32F, cv::Scalar(2.0f));
+  const Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+  VoxelMap map(opt);
+  map.Insert(patch, {});
+  const std::size_t n = map.size();
+  ASSERT_GT(n, 20u);
+  EXPECT_EQ(map.CarveFreeSpace(depth, Cam(), pose, {}, true), 0u);  // just hit by this frame
+  EXPECT_EQ(map.size(), n);
+  map.Insert(elsewhere, {});  // a later frame that does not see the patch
+  EXPECT_EQ(map.CarveFreeSpace(depth, Cam(), pose, {}, true), n);
+  EXPECT_EQ(map.size(), 1u);
+  // Without the flag every voxel in view is tested.
+  VoxelMap plain(opt);
+  plain.Insert(patch, {});
+  EXPECT_EQ(plain.CarveFreeSpace(depth, Cam(), pose), n);
+}
+
 TEST(VoxelMap, KeepWithinGivesMemoryBack) {
   VoxelMap map({.voxel_size = 0.01});
   std::vector<Eigen::Vector3f> pts;
