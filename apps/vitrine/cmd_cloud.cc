@@ -59,6 +59,13 @@ void WriteTexturedMesh(const std::string& path, const cloud::TriangleMesh& mesh,
                "({} triangles; {} from vertex colours), {:.3g} texels per pixel, {:.0f} % of the atlas used",
                textured.atlas.cols, textured.atlas.rows, views.size(), seconds, st.charts, 100 * st.textured_fraction,
                st.textured_triangles, st.fallback_triangles, st.texel_scale, 100 * st.atlas_fill);
+  if (options.level_exposure) {
+    double lo = 1, hi = 1;
+    for (const auto& g : st.view_gains) {
+      for (double x : g) lo = std::min(lo, x), hi = std::max(hi, x);
+    }
+    spdlog::info("exposure levelling: view gains {:.3f}..{:.3f}", lo, hi);
+  }
   cloud::MeshFileOptions o;
   o.ascii = ascii;
   o.glb.draco = draco;
@@ -185,6 +192,9 @@ void RegisterCloudCommands(CLI::App& app) {
     cmd->add_option("--texture-scale", args->atlas.texel_scale, "Atlas texels per frame pixel (before fitting)")
         ->capture_default_str();
     cmd->add_flag("--texture-pot", args->atlas.power_of_two, "Power-of-two atlas sides (for WebGL 1 viewers)");
+    cmd->add_flag("!--no-exposure-levelling", args->atlas.level_exposure,
+                  "Keep each view's colours as they are (default: per-view gains level the frames' exposure and white "
+                  "balance where views overlap)");
     cmd->add_flag("--draco", args->draco, "Compress the .glb mesh with Draco (KHR_draco_mesh_compression)");
     cmd->add_flag("--ascii", args->ascii, "Write ASCII PLY / PCD instead of binary");
     cmd->callback([args] {

@@ -28,18 +28,19 @@ constexpr float kInf = std::numeric_limits<float>::infinity();
 struct Candidate {
   int view = -1;
   float score = 0;
+  Eigen::Vector3f rgb{0, 0, 0};  // mean colour of the triangle's visibility samples in the view
 };
 
 // The best views of a triangle, by score (descending; equal scores keep the earlier view first).
 struct Candidates {
   std::array<Candidate, kMaxCandidates> c;
   int count = 0;
-  void Add(int view, float score) {
+  void Add(int view, float score, const Eigen::Vector3f& rgb) {
     int pos = count;
     while (pos > 0 && c[pos - 1].score < score) --pos;
     if (pos >= kMaxCandidates) return;
     for (int k = std::min(count, kMaxCandidates - 1); k > pos; --k) c[k] = c[k - 1];
-    c[pos] = {view, score};
+    c[pos] = {view, score, rgb};
     count = std::min(count + 1, kMaxCandidates);
   }
 };
@@ -180,6 +181,7 @@ void ScoreView(const TriangleMesh& mesh, const TextureView& view, int vi, const 
       const double edge = std::max({(pb - pa).norm(), (pc - pb).norm(), (pa - pc).norm()});
       const int sub = std::clamp(static_cast<int>(std::ceil(edge / o.sample_spacing_px)), 1, 32);
       int samples = 0, occluded = 0;
+      Eigen::Vector3f rgb_sum(0, 0, 0);  // colour of the unoccluded samples
       // The widened maps hold the surface's own depth up to `margin` pixels away: on an oblique
       // surface that is closer by about margin * (z / f) * tan(angle), which must not count.
       const float tan_angle = std::sqrt(std::max(0.0f, 1.0f - cos_angle * cos_angle)) / cos_angle;
@@ -195,6 +197,9 @@ void ScoreView(const TriangleMesh& mesh, const TextureView& view, int vi, const 
         if (zbuf.at<float>(y, x) < limit || (!depth.empty() && depth.at<float>(y, x) < limit) ||
             (!mask.empty() && mask.at<std::uint8_t>(y, x) == 0)) {
           ++occluded;
+        } else {
+          const cv::Vec3b& bgr = view.color.at<cv::Vec3b>(y, x);
+          rgb_sum += Eigen::Vector3f(bgr[2], bgr[1], bgr[0]);
         }
       };
       const float third = 1.0f / 3.0f, shrink = 0.9f;
@@ -206,7 +211,7 @@ void ScoreView(const TriangleMesh& mesh, const TextureView& view, int vi, const 
       }
       test(third, third);
       if (occluded > samples / 10) continue;  // allow a few noisy depth samples on large triangles
-      cands[ti].Add(vi, static_cast<float>(area_px * cos_angle));
+      cands[ti].Add(vi, static_cast<float>(area_px * cos_angle), rgb_sum / static_cast<float>(samples - occluded));
     }
   }, 256);
 }
@@ -399,6 +404,7 @@ void TextureAtlasOptions::Check() const {
   p.Require(sample_spacing_px >= 0.5 && std::isfinite(sample_spacing_px), "sample_spacing_px must be >= 0.5");
   p.Require(smoothing >= 0 && std::isfinite(smoothing), "smoothing must be >= 0");
   p.Require(smoothing_passes >= 0 && smoothing_passes <= 100, "smoothing_passes must be in [0, 100]");
+  p.Require(exposure_gain_sigma > 0 && std::isfinite(exposure_gain_sigma), "exposure_gain_sigma must be > 0");
   p.ThrowIfAny();
 }
 
@@ -469,6 +475,65 @@ std::vector<std::uint8_t> EncodeAtlasPng(const cv::Mat& atlas) {
 fs::path AtlasImagePath(const fs::path& mesh_path) {
   return mesh_path.parent_path() / (mesh_path.stem().string() + "_texture.png");
 }
+
+namespace {
+
+// Exposure levelling (gain compensation, as for panoramas: Brown & Lowe 2007): per view
+// and channel a gain g_v such that a triangle seen by views i and j looks alike,
+// g_i I_i = g_j I_j, with a weak prior g = 1 that keeps the overall exposure. Least squares
+// over every pair of candidate views of every triangle, iteratively reweighted (Huber)
+// so that pairs disagreeing for other reasons (specular highlights, misregistration,
+// occluders missed) do not drag the gains. Pairs are weighted by the smaller score's
+// share (small, grazing views say less).
+std::vector<Eigen::Vector3d> ExposureGains(const std::vector<Candidates>& cands, int views, double sigma_gain,
+                                           double huber_grey) {
+  std::vector<Eigen::Vector3d> gains(views, Eigen::Vector3d::Ones());
+  if (views < 2) return gains;
+  constexpr double kSigmaNoise = 10;  // grey levels
+  for (int ch = 0; ch < 3; ++ch) {
+    Eigen::VectorXd g = Eigen::VectorXd::Ones(views);
+    for (int iteration = 0; iteration < 4; ++iteration) {
+      Eigen::MatrixXd A = Eigen::MatrixXd::Zero(views, views);
+      Eigen::VectorXd b = Eigen::VectorXd::Zero(views);
+      for (const Candidates& c : cands) {  // every pair of views of every triangle
+        for (int k = 0; k < c.count; ++k) {
+          for (int l = k + 1; l < c.count; ++l) {
+            const int i = c.c[k].view, j = c.c[l].view;
+            const double ai = c.c[k].rgb[ch], aj = c.c[l].rgb[ch];
+            const double share = std::min(c.c[k].score, c.c[l].score) / std::max(1e-9f, std::max(c.c[k].score, c.c[l].score));
+            const double r = std::abs(g[i] * ai - g[j] * aj);
+            const double w = share * (r > huber_grey ? huber_grey / r : 1.0) / (kSigmaNoise * kSigmaNoise);
+            A(i, i) += w * ai * ai;
+            A(j, j) += w * aj * aj;
+            A(i, j) -= w * ai * aj;
+            A(j, i) -= w * ai * aj;
+          }
+        }
+      }
+      // The prior weighs about as much as one pair: it fixes the overall level (the data
+      // only say how views relate) and the gains of views that share nothing with others.
+      for (int v = 0; v < views; ++v) {
+        const double w = 1.0 / (sigma_gain * sigma_gain);
+        A(v, v) += w;
+        b[v] += w;
+      }
+      g = A.ldlt().solve(b);
+    }
+    // The data fix only ratios: the overall level is set so that the gains' geometric
+    // mean is 1 (the views' average exposure is kept; the prior alone would favour
+    // darker results).
+    double log_sum = 0;
+    for (int v = 0; v < views; ++v) {
+      if (!(std::isfinite(g[v]) && g[v] > 0)) g[v] = 1.0;
+      log_sum += std::log(g[v]);
+    }
+    const double level = std::exp(-log_sum / views);
+    for (int v = 0; v < views; ++v) gains[v][ch] = g[v] * level;
+  }
+  return gains;
+}
+
+}  // namespace
 
 TexturedMesh BuildTextureAtlas(const TriangleMesh& mesh, const std::vector<TextureView>& views,
                                const TextureAtlasOptions& options) {
@@ -596,8 +661,14 @@ TexturedMesh BuildTextureAtlas(const TriangleMesh& mesh, const std::vector<Textu
   }
   const cv::Point block_at = cells ? pos.back() : cv::Point(0, 0);
 
-  // 6. Fill the atlas: each chart's rectangle from its frame (disjoint rectangles: parallel).
+  // 6. Fill the atlas: each chart's rectangle from its frame (disjoint rectangles: parallel),
+  // levelled by its view's gains.
   TexturedMesh out;
+  out.stats.view_gains.assign(views.size(), {1.0, 1.0, 1.0});
+  if (o.level_exposure) {
+    const auto gains = ExposureGains(cands, static_cast<int>(views.size()), o.exposure_gain_sigma, 20.0);
+    for (std::size_t v = 0; v < views.size(); ++v) out.stats.view_gains[v] = {gains[v].x(), gains[v].y(), gains[v].z()};
+  }
   out.atlas = cv::Mat(ah, aw, CV_8UC3, cv::Scalar(0, 0, 0));
   ParallelFor(static_cast<int>(charts.size()), o.threads, [&](int b, int e) {
     for (int ci = b; ci < e; ++ci) {
@@ -611,6 +682,12 @@ TexturedMesh BuildTextureAtlas(const TriangleMesh& mesh, const std::vector<Textu
       } else {  // padding beyond the image border: replicate its edge
         cv::copyMakeBorder(img(inside), patch, inside.y - src.y, src.br().y - inside.br().y, inside.x - src.x,
                            src.br().x - inside.br().x, cv::BORDER_REPLICATE);
+      }
+      const auto& gain = out.stats.view_gains[c.view];  // RGB
+      if (gain != std::array<double, 3>{1.0, 1.0, 1.0}) {
+        cv::Mat levelled;
+        cv::multiply(patch, cv::Scalar(gain[2], gain[1], gain[0]), levelled);  // BGR, saturating
+        patch = levelled;
       }
       cv::Mat dst = out.atlas(cv::Rect(c.ax, c.ay, c.w, c.h));
       if (c.w == c.sw && c.h == c.sh) {

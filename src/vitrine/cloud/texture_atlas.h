@@ -16,9 +16,11 @@
 // The padding holds the frame's own pixels around the chart (clamped at the image
 // border), so bilinear filtering at chart borders sees the true neighbours. Triangles
 // no view sees get a 2x2-texel patch holding their interpolated vertex colour (or one
-// shared `fallback_color` patch when the mesh has no colours). Deterministic for any
+// shared `fallback_color` patch when the mesh has no colours). Exposure differences
+// between views are levelled by per-view gains (level_exposure). Deterministic for any
 // thread count.
 #include <Eigen/Geometry>
+#include <array>
 #include <cstdint>
 #include <opencv2/core.hpp>
 #include <string>
@@ -53,6 +55,11 @@ struct TextureAtlasOptions {
   double sample_spacing_px = 4;  // visibility samples per triangle, about this far apart
   double smoothing = 0.5;        // cost of a seam edge relative to the data term (0 = best view only)
   int smoothing_passes = 4;
+  // Exposure levelling: per view and channel a gain that makes triangles seen by several
+  // views look alike (auto-exposure and white balance change between frames), applied
+  // to that view's charts; the gains are drawn to 1 with this standard deviation.
+  bool level_exposure = true;
+  double exposure_gain_sigma = 0.1;
   Rgb fallback_color{128, 128, 128};  // untextured triangles of a mesh without vertex colours
   int threads = 0;                    // <= 0: all cores
   void Check() const;
@@ -66,6 +73,7 @@ struct TextureAtlasStats {
   double texel_scale = 1;             // atlas texels per frame pixel actually used
   double atlas_fill = 0;              // share of the atlas covered by chart rectangles
   std::vector<std::size_t> triangles_per_view;
+  std::vector<std::array<double, 3>> view_gains;  // RGB gain per view (1 without levelling)
 };
 
 struct TexturedMesh {

@@ -130,6 +130,63 @@ TEST(TextureAtlas, SyntheticBoxIsReproducedByTheAtlasNotByVertexColours) {
   }
 }
 
+// Mean signed colour error (atlas - truth) of the triangles textured from view `v`.
+double SignedError(const TexturedMesh& tm, int v) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(0, 1);
+  double sum = 0;
+  std::size_t n = 0;
+  for (std::size_t t = 0; t < tm.triangle_views.size(); ++t) {
+    if (tm.triangle_views[t] != v) continue;
+    const auto& tri = tm.mesh.triangles[t];
+    for (int s = 0; s < 8; ++s) {
+      float a = u(rng), b = u(rng);
+      if (a + b > 1) a = 1 - a, b = 1 - b;
+      const float c = 1 - a - b;
+      const Eigen::Vector3f p = a * tm.mesh.vertices[tri[0]] + b * tm.mesh.vertices[tri[1]] + c * tm.mesh.vertices[tri[2]];
+      const Eigen::Vector2f uv = a * tm.uvs[tri[0]] + b * tm.uvs[tri[1]] + c * tm.uvs[tri[2]];
+      sum += (SampleTexture(tm.atlas, uv) - ProceduralColor(p)).mean();
+      ++n;
+    }
+  }
+  return n ? sum / n : 0;
+}
+
+// A camera's auto-exposure made one frame darker and another brighter (and tinted): the
+// seams between charts of different views show it unless the gains level the views.
+TEST(TextureAtlas, ExposureLevellingRemovesTheStepBetweenViews) {
+  const TriangleMesh mesh = BoxScene();
+  auto views = BoxViews(mesh, true);
+  views[1].color.convertTo(views[1].color, -1, 0.6);  // darker
+  cv::multiply(views[2].color, cv::Scalar(1.0, 1.15, 1.3), views[2].color);  // brighter, warmer (BGR)
+  TextureAtlasOptions off;
+  off.level_exposure = false;
+  const TexturedMesh plain = BuildTextureAtlas(mesh, views, off);
+  const TexturedMesh levelled = BuildTextureAtlas(mesh, views);
+  ASSERT_EQ(levelled.stats.view_gains.size(), 3u);
+  for (const auto& g : plain.stats.view_gains) EXPECT_EQ(g, (std::array<double, 3>{1, 1, 1}));
+  const auto& g = levelled.stats.view_gains;
+  std::printf("[ exposure ] gains view0 %.3f %.3f %.3f, view1 %.3f %.3f %.3f, view2 %.3f %.3f %.3f\n", g[0][0], g[0][1], g[0][2],
+              g[1][0], g[1][1], g[1][2], g[2][0], g[2][1], g[2][2]);
+  // The gains undo the exposure relative to view 0 (ratios; their geometric mean is 1).
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(g[1][c] / g[0][c], 1 / 0.6, 0.08) << "channel " << c;
+  EXPECT_NEAR(g[2][0] / g[0][0], 1 / 1.3, 0.05);  // red (BGR scale 1.3 on R)
+  EXPECT_NEAR(g[2][1] / g[0][1], 1 / 1.15, 0.05);
+  EXPECT_NEAR(g[2][2] / g[0][2], 1.0, 0.05);
+  // The step between the views' charts: the darkened view's triangles against view 0's.
+  const double step_plain = std::abs(SignedError(plain, 1) - SignedError(plain, 0));
+  const double step_levelled = std::abs(SignedError(levelled, 1) - SignedError(levelled, 0));
+  std::printf("[ exposure ] step between views 1 and 0: %.1f grey levels without levelling, %.1f with\n", step_plain,
+              step_levelled);
+  EXPECT_GT(step_plain, 25.0);
+  EXPECT_LT(step_levelled, step_plain * 0.2);
+  // Views that agree get gains of 1.
+  const TexturedMesh same = BuildTextureAtlas(mesh, BoxViews(mesh, true));
+  for (const auto& gv : same.stats.view_gains) {
+    for (double x : gv) EXPECT_NEAR(x, 1.0, 0.02) << gv[0] << " " << gv[1] << " " << gv[2];
+  }
+}
+
 TEST(TextureAtlas, OccludedTrianglesAreTexturedFromTheViewThatSeesThem) {
   const TriangleMesh mesh = BoxScene();
   for (bool with_depth : {false, true}) {
@@ -400,7 +457,9 @@ TEST(TextureAtlas, TumOfficeAtlasReproducesTheFrames) {
     }
     et /= 3.0 * n;
     ev /= 3.0 * n;
-    std::printf("[ TUM fr3 ] %zu triangles, atlas %dx%d, %d charts, textured %.1f %%, views %zu/%zu/%zu/%zu, built in %.0f ms; "
+    std::printf("[ TUM fr3 ] view gains (G):");
+    for (const auto& g : tm.stats.view_gains) std::printf(" %.3f", g[1]);
+    std::printf("\n[ TUM fr3 ] %zu triangles, atlas %dx%d, %d charts, textured %.1f %%, views %zu/%zu/%zu/%zu, built in %.0f ms; "
                 "frame %d (%s): colour MAE textured %.2f vs vertex colours %.2f over %zu px\n",
                 mesh.triangles.size(), tm.atlas.cols, tm.atlas.rows, tm.stats.charts, 100 * tm.stats.textured_fraction,
                 tm.stats.triangles_per_view[0], tm.stats.triangles_per_view[1], tm.stats.triangles_per_view[2],
