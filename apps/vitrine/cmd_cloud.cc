@@ -19,6 +19,7 @@
 #include "vitrine/cloud/rgbd_frames.h"
 #include "vitrine/cloud/texture_atlas.h"
 #include "vitrine/cloud/tsdf.h"
+#include "vitrine/cloud/voxel_map.h"
 #include "vitrine/core/error.h"
 #include "vitrine/core/image_io.h"
 #include "vitrine/core/progress.h"
@@ -141,6 +142,8 @@ void RegisterCloudCommands(CLI::App& app) {
   {
     struct Args {
       std::string depth_dir, rgb_dir, disparity, left, calib, intrinsics, poses, mask, output = "cloud.ply", mesh;
+      std::string local_map, global_map;
+      cloud::LocalGlobalMapOptions maps;
       std::string mesh_method = "tsdf";
       double depth_scale = 5000.0, voxel = 0, normals_radius = 0;
       bool ascii = false, draco = false, texture = false;
@@ -166,6 +169,13 @@ void RegisterCloudCommands(CLI::App& app) {
     cmd->add_option("--max-depth", args->backproject.max_depth, "Farthest depth kept (m)")->capture_default_str();
     cmd->add_option("--stride", args->backproject.stride, "Use every n-th pixel")->capture_default_str();
     cmd->add_option("--voxel", args->voxel, "Voxel-grid downsampling of the result (m; 0 = off)");
+    cmd->add_option("--local-map", args->local_map,
+                    "Also feed the --depth frames to the bounded local/global maps and write the high-resolution local map "
+                    "(around the last keyframe; people under --mask and voxels later seen through left out) here (.ply/.pcd)");
+    cmd->add_option("--global-map", args->global_map, "... and the low-resolution map of everything seen here (.ply/.pcd)");
+    cmd->add_option("--local-voxel", args->maps.local.voxel_size, "Local map voxel (m)")->capture_default_str();
+    cmd->add_option("--global-voxel", args->maps.global.voxel_size, "Global map voxel (m)")->capture_default_str();
+    cmd->add_option("--local-radius", args->maps.local_radius, "Local map radius around the keyframe (m)")->capture_default_str();
     cmd->add_option("--normals", args->normals_radius, "Estimate normals within this radius (m; 0 = off), oriented to the cameras");
     cmd->add_option("-o,--output", args->output, "Output cloud (.ply, .pcd, or .glb points)")->capture_default_str();
     cmd->add_option("--mesh", args->mesh, "Also write a mesh (.glb or .ply; .obj with --texture), made by --mesh-method");
@@ -218,6 +228,17 @@ void RegisterCloudCommands(CLI::App& app) {
       }
       std::vector<cloud::TextureView> views;
       cloud::FormatFromExtension(a.output, {cloud::FileFormat::kPly, cloud::FileFormat::kPcd, cloud::FileFormat::kGlb});
+      std::optional<cloud::LocalGlobalMap> maps;
+      if (!a.local_map.empty() || !a.global_map.empty()) {
+        if (a.depth_dir.empty()) throw OptionsError("--local-map / --global-map take --depth frames");
+        for (const auto& path : {a.local_map, a.global_map}) {
+          if (!path.empty()) cloud::FormatFromExtension(path, {cloud::FileFormat::kPly, cloud::FileFormat::kPcd});
+        }
+        cloud::LocalGlobalMapOptions mo = a.maps;
+        mo.min_depth = a.backproject.min_depth;
+        mo.max_depth = a.backproject.max_depth;
+        maps.emplace(mo);  // checks the options
+      }
       if (!a.mesh.empty() && a.mesh_method == "poisson") a.poisson.Check();
       if (!a.mesh.empty() && a.mesh_method == "tsdf") {
         cloud::TsdfOptions to = a.tsdf;
@@ -277,6 +298,7 @@ void RegisterCloudCommands(CLI::App& app) {
           centre_sum += pose.translation();
           result.Append(cloud::DepthToCloud(depth, color, cam, a.backproject, mask, pose));
           if (volume) volume->Integrate(depth, AsBgr(color), cam, pose, mask);
+          if (maps) maps->AddFrame(depth, color.empty() ? cv::Mat() : AsBgr(color), cam, pose, mask);
           if (a.texture && !color.empty()) {
             const double sharpness = Sharpness(AsBgr(color));
             if (sharpness > block_sharpness) {
@@ -308,6 +330,15 @@ void RegisterCloudCommands(CLI::App& app) {
         result.normals = cloud::EstimateNormals(result, no);
       }
       WriteCloud(a.output, result, a.ascii, viewpoint.cast<double>());
+      if (maps) {
+        const cloud::MapStats st = maps->stats();
+        spdlog::info("local/global maps: {} frames, {} keyframes, {} local voxels, {} global voxels, {:.1f} MiB, {} voxels "
+                     "removed as seen through, {:.2f} ms per frame",
+                     st.frames, st.keyframes, st.local_voxels, st.global_voxels, st.memory_bytes / 1048576.0, st.removed_free,
+                     1e3 * st.seconds.total() / std::max<std::size_t>(st.frames, 1));
+        if (!a.local_map.empty()) WriteCloud(a.local_map, maps->local().ToPointCloud(), a.ascii, viewpoint.cast<double>());
+        if (!a.global_map.empty()) WriteCloud(a.global_map, maps->global().ToPointCloud(), a.ascii, viewpoint.cast<double>());
+      }
       auto write_mesh = [&](const cloud::TriangleMesh& mesh) {
         if (a.texture) {
           WriteTexturedMesh(a.mesh, mesh, views, a.atlas, a.ascii, a.draco);
