@@ -23,6 +23,7 @@
 #include "vitrine/stereo/s_elas.h"
 #include "vitrine/cloud/texture_atlas.h"
 #include "vitrine/cloud/tsdf.h"
+#include "vitrine/cloud/voxel_map.h"
 #include "vitrine/survey/analysis.h"
 #include "vitrine/survey/charts.h"
 #include "vitrine/survey/questionnaire.h"
@@ -129,6 +130,12 @@ void RunDemo(const DemoArgs& args) {
   tsdf_options.voxel_size = 0.02;
   tsdf_options.truncation = 0.08;
   cloud::TsdfVolume tsdf(tsdf_options);
+  // The same frames into the bounded local (1 cm) / global (5 cm) maps, the person NOT
+  // masked: the free-space test must remove them where later frames see the room behind.
+  cloud::LocalGlobalMapOptions map_options;
+  map_options.local.voxel_size = 0.02;  // the demo frames are 320x240
+  map_options.max_depth = 8.0;
+  cloud::LocalGlobalMap maps(map_options);
   t0 = std::chrono::steady_clock::now();
   std::vector<cloud::TextureView> texture_views;  // every 6th frame textures the mesh
   for (int i = 0; i < static_cast<int>(trajectory.size()); ++i) {
@@ -136,6 +143,7 @@ void RunDemo(const DemoArgs& args) {
     cv::Mat keep;
     if (!frame.mask.empty()) keep = frame.mask == 0;
     tsdf.Integrate(frame.depth, frame.rgb, seq_camera, frame.world_from_camera, keep);
+    maps.AddFrame(frame.depth, frame.rgb, seq_camera, frame.world_from_camera);
     if (i % 6 == 0) texture_views.push_back({frame.rgb, frame.depth, keep, seq_camera, frame.world_from_camera});
   }
   cloud::TriangleMesh mesh = tsdf.ExtractMesh();
@@ -144,6 +152,9 @@ void RunDemo(const DemoArgs& args) {
   const cloud::TexturedMesh textured = cloud::BuildTextureAtlas(mesh, texture_views);
   cloud::WriteGlb(out / "room_textured.glb", textured);
   WriteTumTrajectory(out / "room_trajectory.txt", trajectory);
+  cloud::WritePly(out / "room_local_map.ply", maps.local().ToPointCloud(), /*binary=*/true);
+  cloud::WritePly(out / "room_global_map.ply", maps.global().ToPointCloud(), /*binary=*/true);
+  const cloud::MapStats map_stats = maps.stats();
   const double fuse_ms = Ms(t0);
   progress.Advance();
 
@@ -172,6 +183,9 @@ void RunDemo(const DemoArgs& args) {
   std::printf("  cloud.ply / cloud.glb  coloured point cloud, %zu points after a 1 cm voxel filter (%zu raw)\n",
               points.size(), raw.size());
   std::printf("  room_mesh.glb / .ply   TSDF mesh with vertex colours (open the .glb in three.js or Blender); room_trajectory.txt (TUM)\n");
+  std::printf("  room_{local,global}_map.ply  bounded maps of the same frames, person not masked: %zu local (2 cm) and %zu "
+              "global (5 cm) voxels, %.1f MiB, %zu voxels removed as seen through\n",
+              map_stats.local_voxels, map_stats.global_voxels, map_stats.memory_bytes / 1048576.0, map_stats.removed_free);
   std::printf("  room_textured.glb      the same mesh textured from %zu of the frames (atlas %dx%d, %.0f %% of the surface)\n",
               texture_views.size(), textured.atlas.cols, textured.atlas.rows, 100 * textured.stats.textured_fraction);
   std::printf("  survey/                MOS / Cronbach's alpha tables (csv, json) and distribution charts (svg, png)\n");
