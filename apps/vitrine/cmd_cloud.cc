@@ -265,9 +265,10 @@ void RegisterCloudCommands(CLI::App& app) {
         }
         if (volume || a.texture) {
           const cv::Mat depth = cloud::DisparityToDepth(disparity, cam.fx, calib.BaselineLength());
-          if (volume) volume->Integrate(depth, AsBgr(left), cam, Eigen::Isometry3d::Identity(), mask);
+          const cv::Mat bgr = AsBgr(left);
+          if (volume) volume->Integrate(depth, bgr, cam, Eigen::Isometry3d::Identity(), mask);
           // The one view the cloud was made from textures the mesh.
-          if (a.texture) views.push_back({AsBgr(left), depth, mask, cam, Eigen::Isometry3d::Identity()});
+          if (a.texture) views.push_back({bgr, depth, mask, cam, Eigen::Isometry3d::Identity()});
         }
       } else if (!a.depth_dir.empty()) {
         Trajectory trajectory;
@@ -297,12 +298,13 @@ void RegisterCloudCommands(CLI::App& app) {
           const Eigen::Isometry3d pose = f.world_from_camera.value_or(Eigen::Isometry3d::Identity());
           centre_sum += pose.translation();
           result.Append(cloud::DepthToCloud(depth, color, cam, a.backproject, mask, pose));
-          if (volume) volume->Integrate(depth, AsBgr(color), cam, pose, mask);
-          if (maps) maps->AddFrame(depth, color.empty() ? cv::Mat() : AsBgr(color), cam, pose, mask);
+          const cv::Mat bgr = AsBgr(color);  // once: the TSDF, the maps and the texture views share it
+          if (volume) volume->Integrate(depth, bgr, cam, pose, mask);
+          if (maps) maps->AddFrame(depth, bgr, cam, pose, mask);
           if (a.texture && !color.empty()) {
-            const double sharpness = Sharpness(AsBgr(color));
+            const double sharpness = Sharpness(bgr);
             if (sharpness > block_sharpness) {
-              block_best = cloud::TextureView{AsBgr(color), depth, mask, cam, pose};
+              block_best = cloud::TextureView{bgr, depth, mask, cam, pose};
               block_sharpness = sharpness;
             }
           }

@@ -121,19 +121,32 @@ DepthBackprojector::DepthBackprojector(const cv::Mat& depth, const cv::Mat& colo
   rows_ = (depth_.rows + stride_ - 1) / stride_;
 }
 
+void DepthBackprojector::KeepRow(int r, std::vector<std::uint8_t>& keep) const {
+  const int n = columns();
+  keep.resize(n);
+  const int v = r * stride_;
+  const float* z_row = depth_.ptr<float>(v);
+  for (int i = 0; i < n; ++i) {
+    const float z = z_row[i * stride_];
+    keep[i] = z >= zmin_ && z <= zmax_ && z > 0;  // also rejects NaN
+  }
+  if (!mask_.empty()) {
+    const std::uint8_t* m_row = mask_.ptr<std::uint8_t>(v);
+    for (int i = 0; i < n; ++i) keep[i] &= m_row[i * stride_] != 0;
+  }
+}
+
 void DepthBackprojector::RowToWorld(int r, Row& out) const {
   const int n = columns();
   for (auto* a : {&out.x, &out.y, &out.z, &out.red, &out.green, &out.blue}) a->resize(n);
-  out.keep.resize(n);
+  KeepRow(r, out.keep);
   const int v = r * stride_;
   const float* z_row = depth_.ptr<float>(v);
-  const std::uint8_t* m_row = mask_.empty() ? nullptr : mask_.ptr<std::uint8_t>(v);
   const float y_scale = (static_cast<float>(v) - cy_) * inv_fy_;
   // Plain loops over arrays: the compiler vectorises them (stride 1).
   float* X = out.x.data();
   float* Y = out.y.data();
   float* Z = out.z.data();
-  std::uint8_t* keep = out.keep.data();
   const float r00 = R_(0, 0), r01 = R_(0, 1), r02 = R_(0, 2), r10 = R_(1, 0), r11 = R_(1, 1), r12 = R_(1, 2),
               r20 = R_(2, 0), r21 = R_(2, 1), r22 = R_(2, 2);
   const float t0 = t_.x(), t1 = t_.y(), t2 = t_.z();
@@ -143,10 +156,6 @@ void DepthBackprojector::RowToWorld(int r, Row& out) const {
     X[i] = r00 * xc + r01 * yc + r02 * z + t0;
     Y[i] = r10 * xc + r11 * yc + r12 * z + t1;
     Z[i] = r20 * xc + r21 * yc + r22 * z + t2;
-    keep[i] = z >= zmin_ && z <= zmax_ && z > 0;  // also rejects NaN
-  }
-  if (m_row != nullptr) {
-    for (int i = 0; i < n; ++i) keep[i] &= m_row[i * stride_] != 0;
   }
   float* red = out.red.data();
   float* green = out.green.data();
@@ -182,9 +191,13 @@ void DepthToCloudInto(const cv::Mat& depth, const cv::Mat& color, const PinholeC
   const int bands = (rows + kBandRows - 1) / kBandRows;
   std::vector<std::size_t> offset(bands + 1, 0);
   ParallelFor(bands, 0, [&](int begin, int end) {
+    std::vector<std::uint8_t> keep;
     for (int b = begin; b < end; ++b) {
       std::size_t n = 0;
-      for (int r = b * kBandRows; r < std::min(rows, (b + 1) * kBandRows); ++r) n += frame.CountRow(r);
+      for (int r = b * kBandRows; r < std::min(rows, (b + 1) * kBandRows); ++r) {
+        frame.KeepRow(r, keep);
+        for (const std::uint8_t k : keep) n += k;
+      }
       offset[b + 1] = n;
     }
   }, 4);
@@ -192,16 +205,19 @@ void DepthToCloudInto(const cv::Mat& depth, const cv::Mat& color, const PinholeC
   cloud.points.resize(offset[bands]);
   cloud.colors.resize(frame.with_color() ? offset[bands] : 0);
   ParallelFor(bands, 0, [&](int begin, int end) {
+    DepthBackprojector::Row row;
     for (int b = begin; b < end; ++b) {
       std::size_t i = offset[b];
       for (int r = b * kBandRows; r < std::min(rows, (b + 1) * kBandRows); ++r) {
-        if (frame.with_color()) {
-          frame.ForEachInRow(r, [&](const Eigen::Vector3f& p, const Rgb& c) {
-            cloud.points[i] = p;
-            cloud.colors[i++] = c;
-          });
-        } else {
-          frame.ForEachInRow(r, [&](const Eigen::Vector3f& p, const Rgb&) { cloud.points[i++] = p; });
+        frame.RowToWorld(r, row);
+        for (std::size_t u = 0; u < row.keep.size(); ++u) {
+          if (!row.keep[u]) continue;
+          cloud.points[i] = Eigen::Vector3f(row.x[u], row.y[u], row.z[u]);
+          if (frame.with_color()) {  // the colours are whole numbers 0..255
+            cloud.colors[i] = {static_cast<std::uint8_t>(row.red[u]), static_cast<std::uint8_t>(row.green[u]),
+                               static_cast<std::uint8_t>(row.blue[u])};
+          }
+          ++i;
         }
       }
     }

@@ -47,61 +47,26 @@ void DepthToCloudInto(const cv::Mat& depth, const cv::Mat& color, const PinholeC
 class DepthBackprojector {
  public:
   // Throws as DepthToCloud does. The images must outlive the object.
+  // (DepthToCloud is this, row by row, with the kept columns compacted.)
   DepthBackprojector(const cv::Mat& depth, const cv::Mat& color, const PinholeCamera& camera,
                      const BackprojectOptions& options, const cv::Mat& mask, const Eigen::Isometry3d& world_from_camera);
 
   int rows() const { return rows_; }
   bool with_color() const { return !color_.empty(); }
   const cv::Mat& depth() const { return depth_; }  // CV_32F
-  std::size_t CountRow(int r) const {
-    std::size_t n = 0;
-    ScanRow(r, [&](int, float) { ++n; });
-    return n;
-  }
-  // fn(const Eigen::Vector3f& world_point, const Rgb& colour) for every kept pixel of
-  // sampled row r, left to right; colour is black without a colour image.
-  template <typename Fn>
-  void ForEachInRow(int r, Fn&& fn) const {
-    const int v = r * stride_;
-    const float y_scale = (static_cast<float>(v) - cy_) * inv_fy_;
-    const std::uint8_t* c_row = color_.empty() ? nullptr : color_.ptr<std::uint8_t>(v);
-    const int channels = color_.empty() ? 0 : color_.channels();
-    ScanRow(r, [&](int u, float z) {
-      const Eigen::Vector3f p((static_cast<float>(u) - cx_) * z * inv_fx_, y_scale * z, z);
-      Rgb c;
-      if (channels == 1) {
-        c = {c_row[u], c_row[u], c_row[u]};
-      } else if (channels != 0) {
-        const std::uint8_t* q = c_row + static_cast<std::size_t>(u) * channels;
-        c = {q[2], q[1], q[0]};
-      }
-      fn(R_ * p + t_, c);
-    });
-  }
-
-  // Sampled row r for vectorised consumers: every sampled column's world point and
-  // colour (0 without a colour image) in separate arrays, and keep[i] = 1 where the
-  // pixel is kept (depth in range, not masked); other columns hold unspecified values.
+  // Sampled row r: every sampled column's world point and colour (0 without a colour
+  // image) in separate arrays (vectorised), and keep[i] = 1 where the pixel is kept
+  // (depth in range, not masked); other columns hold unspecified values.
   struct Row {
     std::vector<float> x, y, z, red, green, blue;
     std::vector<std::uint8_t> keep;
   };
   int columns() const { return (depth_.cols + stride_ - 1) / stride_; }
   void RowToWorld(int r, Row& out) const;
+  // Just the kept columns of sampled row r (keep[i] as above).
+  void KeepRow(int r, std::vector<std::uint8_t>& keep) const;
 
  private:
-  // fn(u, z) for every kept pixel of sampled row r.
-  template <typename Fn>
-  void ScanRow(int r, Fn&& fn) const {
-    const int v = r * stride_;
-    const float* z_row = depth_.ptr<float>(v);
-    const std::uint8_t* m_row = mask_.empty() ? nullptr : mask_.ptr<std::uint8_t>(v);
-    for (int u = 0; u < depth_.cols; u += stride_) {
-      const float z = z_row[u];
-      if (z >= zmin_ && z <= zmax_ && z > 0 && !(m_row && !m_row[u])) fn(u, z);  // also rejects NaN
-    }
-  }
-
   cv::Mat depth_, color_, mask_;
   Eigen::Matrix3f R_;
   Eigen::Vector3f t_;

@@ -65,29 +65,25 @@ Eigen::Vector3d EigenvectorInPlane(const Eigen::Matrix3d& A, const Eigen::Vector
   double m01 = U(0) * AV(0) + U(1) * AV(1) + U(2) * AV(2);
   double m11 = V(0) * AV(0) + V(1) * AV(1) + V(2) * AV(2) - eval;
   const double a00 = std::abs(m00), a01 = std::abs(m01), a11 = std::abs(m11);
+  // (p, q) scaled to a unit vector, dividing by the larger of the two first.
+  auto unit = [](double& p, double& q) {
+    if (std::abs(p) >= std::abs(q)) {
+      q /= p;
+      p = 1 / std::sqrt(1 + q * q);
+      q *= p;
+    } else {
+      p /= q;
+      q = 1 / std::sqrt(1 + p * p);
+      p *= q;
+    }
+  };
   if (a00 >= a11) {
     if (std::max(a00, a01) <= 0) return U;
-    if (a00 >= a01) {
-      m01 /= m00;
-      m00 = 1 / std::sqrt(1 + m01 * m01);
-      m01 *= m00;
-    } else {
-      m00 /= m01;
-      m01 = 1 / std::sqrt(1 + m00 * m00);
-      m00 *= m01;
-    }
+    unit(m00, m01);
     return m01 * U - m00 * V;
   }
   if (std::max(a11, a01) <= 0) return U;
-  if (a11 >= a01) {
-    m01 /= m11;
-    m11 = 1 / std::sqrt(1 + m01 * m01);
-    m01 *= m11;
-  } else {
-    m11 /= m01;
-    m01 = 1 / std::sqrt(1 + m11 * m11);
-    m11 *= m01;
-  }
+  unit(m11, m01);
   return m11 * U - m01 * V;
 }
 
@@ -307,35 +303,23 @@ class ColumnGrid {
     for (const auto& p : points) lo = lo.cwiseMin(p);
     ox_ = lo.x();
     oy_ = lo.y();
-    std::vector<std::uint32_t> col_of(n);
-    std::vector<std::uint32_t> count;
-    std::uint64_t last_key = ~0ull;
-    std::uint32_t last = 0;
+    std::vector<std::uint64_t> keys(n);
     for (std::size_t i = 0; i < n; ++i) {
       const std::int64_t cx = CellX(points[i].x()), cy = CellY(points[i].y());
       if (cx >= kMaxCellIndex || cy >= kMaxCellIndex) throw OptionsError("neighbour search radius too small for the cloud's extent");
-      const std::uint64_t key = ColumnKey(static_cast<int>(cx), static_cast<int>(cy));
-      if (key != last_key) {
-        last_key = key;
-        last = columns_.FindOrInsert(key, static_cast<std::uint32_t>(count.size()));
-        if (last == count.size()) {
-          count.push_back(0);
-          col_x_.push_back(static_cast<int>(cx));
-          col_y_.push_back(static_cast<int>(cy));
-        }
-      }
-      col_of[i] = last;
-      ++count[last];
+      keys[i] = ColumnKey(static_cast<int>(cx), static_cast<int>(cy));
     }
-    start_.assign(count.size() + 1, 0);
-    for (std::size_t c = 0; c < count.size(); ++c) start_[c + 1] = start_[c] + count[c];
-    id_.resize(n);
-    std::vector<std::uint32_t> fill(start_.begin(), start_.end() - 1);
-    for (std::size_t i = 0; i < n; ++i) id_[fill[col_of[i]]++] = static_cast<std::uint32_t>(i);
+    CellBins bins = BinByCell(keys, columns_);
+    start_ = std::move(bins.start);
+    id_ = std::move(bins.order);
+    for (const std::uint64_t key : bins.keys) {
+      col_x_.push_back(static_cast<int>(key >> 32));
+      col_y_.push_back(static_cast<int>(static_cast<std::uint32_t>(key)));
+    }
     x_.resize(n);
     y_.resize(n);
     z_.resize(n);
-    ParallelFor(static_cast<int>(count.size()), threads, [&](int begin, int end) {
+    ParallelFor(static_cast<int>(col_x_.size()), threads, [&](int begin, int end) {
       for (int c = begin; c < end; ++c) {
         // z order, ties by index: deterministic.
         std::sort(id_.begin() + start_[c], id_.begin() + start_[c + 1], [&](std::uint32_t a, std::uint32_t b) {

@@ -76,6 +76,32 @@ void CellMap::Grow() {
   }
 }
 
+CellBins BinByCell(const std::vector<std::uint64_t>& item_keys, CellMap& index) {
+  const std::size_t n = item_keys.size();
+  CellBins bins;
+  std::vector<std::uint32_t> cell_of(n), count;
+  std::uint64_t last_key = ~0ull;
+  std::uint32_t last = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (item_keys[i] != last_key) {
+      last_key = item_keys[i];
+      last = index.FindOrInsert(last_key, static_cast<std::uint32_t>(count.size()));
+      if (last == count.size()) {
+        count.push_back(0);
+        bins.keys.push_back(last_key);
+      }
+    }
+    cell_of[i] = last;
+    ++count[last];
+  }
+  bins.start.assign(count.size() + 1, 0);
+  for (std::size_t c = 0; c < count.size(); ++c) bins.start[c + 1] = bins.start[c] + count[c];
+  bins.order.resize(n);
+  std::vector<std::uint32_t> fill(bins.start.begin(), bins.start.end() - 1);
+  for (std::size_t i = 0; i < n; ++i) bins.order[fill[cell_of[i]]++] = static_cast<std::uint32_t>(i);
+  return bins;
+}
+
 PointGrid::PointGrid(const std::vector<Eigen::Vector3f>& points, double cell)
     : cell_(cell), inv_cell_(1.0 / cell), cells_(std::max<std::size_t>(1024, points.size() / 8)) {
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::infinity());
@@ -90,27 +116,10 @@ PointGrid::PointGrid(const std::vector<Eigen::Vector3f>& points, double cell)
       keys[i] = PackCell(static_cast<int>(r.x()), static_cast<int>(r.y()), static_cast<int>(r.z()));
     }
   }, 1 << 14);
-  std::vector<std::uint32_t> cell_of(n);
-  std::vector<std::uint32_t> count;
-  std::uint64_t last_key = ~0ull;
-  std::uint32_t last = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    if (keys[i] != last_key) {
-      last_key = keys[i];
-      last = cells_.FindOrInsert(last_key, static_cast<std::uint32_t>(count.size()));
-      if (last == count.size()) {
-        count.push_back(0);
-        cell_keys_.push_back(last_key);
-      }
-    }
-    cell_of[i] = last;
-    ++count[last];
-  }
-  start_.assign(count.size() + 1, 0);
-  for (std::size_t c = 0; c < count.size(); ++c) start_[c + 1] = start_[c] + count[c];
-  order_.resize(n);
-  std::vector<std::uint32_t> fill(start_.begin(), start_.end() - 1);
-  for (std::size_t i = 0; i < n; ++i) order_[fill[cell_of[i]]++] = static_cast<std::uint32_t>(i);
+  CellBins bins = BinByCell(keys, cells_);
+  cell_keys_ = std::move(bins.keys);
+  start_ = std::move(bins.start);
+  order_ = std::move(bins.order);
   sorted_.resize(n);
   for (std::size_t k = 0; k < n; ++k) sorted_[k] = points[order_[k]];
 }

@@ -78,6 +78,16 @@ class CellMap {
   std::size_t size_ = 0;
 };
 
+// Items grouped by cell (a counting sort): cells are numbered in the order their keys
+// first appear (a run of equal keys costs one hash lookup), and `index` (empty) receives
+// key -> cell. Cell c's items are order[start[c], start[c + 1]), in input order.
+struct CellBins {
+  std::vector<std::uint64_t> keys;   // key of each cell
+  std::vector<std::uint32_t> start;  // cell count + 1 offsets into `order`
+  std::vector<std::uint32_t> order;  // item indices, cell by cell
+};
+CellBins BinByCell(const std::vector<std::uint64_t>& item_keys, CellMap& index);
+
 // Points bucketed by a cubic grid (cell edge `cell`). The points are copied in
 // cell order, so a query scans contiguous memory.
 class PointGrid {

@@ -156,7 +156,6 @@ class BlockStore {
 // a frame's runs revisit the same few hundred blocks row after row.
 class BlockCache {
  public:
-  static constexpr std::uint32_t kNone = CellMap::kNone;
   BlockCache() { key_.fill(kNoKey); }
   template <typename Lookup>
   std::uint32_t Get(const Eigen::Vector3i& cell, Lookup&& lookup) {
@@ -202,7 +201,6 @@ class RunBuffer {
   PointRun* data() { return data_.get(); }
   const PointRun* data() const { return data_.get(); }
   std::size_t size() const { return size_; }
-  std::size_t capacity() const { return capacity_; }
   void Resize(std::size_t n) { size_ = n; }
   // Each run's block in the map (VoxelMap::FindBlocks), CellMap::kNone where missing.
   std::uint32_t* block() { return block_.get(); }
