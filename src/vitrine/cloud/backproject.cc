@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 
 #include "vitrine/core/error.h"
 #include "vitrine/core/parallel.h"
@@ -121,19 +122,34 @@ DepthBackprojector::DepthBackprojector(const cv::Mat& depth, const cv::Mat& colo
   rows_ = (depth_.rows + stride_ - 1) / stride_;
 }
 
+// Calls body(step) with the column step as a compile-time 1 when every pixel is taken:
+// the loops then have unit stride, which the compiler vectorises.
+template <typename Body>
+void WithColumnStep(int step, Body&& body) {
+  if (step == 1) {
+    body(std::integral_constant<int, 1>{});
+  } else {
+    body(step);
+  }
+}
+
 void DepthBackprojector::KeepRow(int r, std::vector<std::uint8_t>& keep) const {
   const int n = columns();
   keep.resize(n);
   const int v = r * stride_;
   const float* z_row = depth_.ptr<float>(v);
-  for (int i = 0; i < n; ++i) {
-    const float z = z_row[i * stride_];
-    keep[i] = z >= zmin_ && z <= zmax_ && z > 0;  // also rejects NaN
-  }
-  if (!mask_.empty()) {
-    const std::uint8_t* m_row = mask_.ptr<std::uint8_t>(v);
-    for (int i = 0; i < n; ++i) keep[i] &= m_row[i * stride_] != 0;
-  }
+  const std::uint8_t* m_row = mask_.empty() ? nullptr : mask_.ptr<std::uint8_t>(v);
+  std::uint8_t* k = keep.data();
+  const float zmin = zmin_, zmax = zmax_;
+  WithColumnStep(stride_, [&](auto step) {
+    for (int i = 0; i < n; ++i) {
+      const float z = z_row[i * step];
+      k[i] = static_cast<std::uint8_t>((z >= zmin) & (z <= zmax) & (z > 0));  // also rejects NaN
+    }
+    if (m_row) {
+      for (int i = 0; i < n; ++i) k[i] &= static_cast<std::uint8_t>(m_row[i * step] != 0);
+    }
+  });
 }
 
 void DepthBackprojector::RowToWorld(int r, Row& out) const {
@@ -143,40 +159,42 @@ void DepthBackprojector::RowToWorld(int r, Row& out) const {
   const int v = r * stride_;
   const float* z_row = depth_.ptr<float>(v);
   const float y_scale = (static_cast<float>(v) - cy_) * inv_fy_;
-  // Plain loops over arrays: the compiler vectorises them (stride 1).
+  // Plain loops over arrays: the compiler vectorises them.
   float* X = out.x.data();
   float* Y = out.y.data();
   float* Z = out.z.data();
   const float r00 = R_(0, 0), r01 = R_(0, 1), r02 = R_(0, 2), r10 = R_(1, 0), r11 = R_(1, 1), r12 = R_(1, 2),
               r20 = R_(2, 0), r21 = R_(2, 1), r22 = R_(2, 2);
   const float t0 = t_.x(), t1 = t_.y(), t2 = t_.z();
-  for (int i = 0; i < n; ++i) {
-    const float z = z_row[i * stride_];
-    const float xc = (static_cast<float>(i * stride_) - cx_) * inv_fx_ * z, yc = y_scale * z;
-    X[i] = r00 * xc + r01 * yc + r02 * z + t0;
-    Y[i] = r10 * xc + r11 * yc + r12 * z + t1;
-    Z[i] = r20 * xc + r21 * yc + r22 * z + t2;
-  }
+  const float cx = cx_, inv_fx = inv_fx_;
   float* red = out.red.data();
   float* green = out.green.data();
   float* blue = out.blue.data();
-  if (color_.empty()) {
-    std::fill_n(red, n, 0.0f);
-    std::fill_n(green, n, 0.0f);
-    std::fill_n(blue, n, 0.0f);
-    return;
-  }
-  const std::uint8_t* c_row = color_.ptr<std::uint8_t>(v);
-  const int step = color_.channels() * stride_;
-  if (color_.channels() == 1) {
-    for (int i = 0; i < n; ++i) red[i] = green[i] = blue[i] = c_row[i * step];
-  } else {
+  const std::uint8_t* c_row = color_.empty() ? nullptr : color_.ptr<std::uint8_t>(v);
+  const int channels = color_.empty() ? 0 : color_.channels();
+  WithColumnStep(stride_, [&](auto step) {
     for (int i = 0; i < n; ++i) {
-      blue[i] = c_row[i * step];
-      green[i] = c_row[i * step + 1];
-      red[i] = c_row[i * step + 2];
+      const float z = z_row[i * step];
+      const float xc = (static_cast<float>(i * step) - cx) * inv_fx * z, yc = y_scale * z;
+      X[i] = r00 * xc + r01 * yc + r02 * z + t0;
+      Y[i] = r10 * xc + r11 * yc + r12 * z + t1;
+      Z[i] = r20 * xc + r21 * yc + r22 * z + t2;
     }
-  }
+    if (channels == 0) {
+      std::fill_n(red, n, 0.0f);
+      std::fill_n(green, n, 0.0f);
+      std::fill_n(blue, n, 0.0f);
+    } else if (channels == 1) {
+      for (int i = 0; i < n; ++i) red[i] = green[i] = blue[i] = c_row[i * step];
+    } else {
+      for (int i = 0; i < n; ++i) {  // BGR or BGRA
+        const std::uint8_t* c = c_row + i * step * channels;
+        blue[i] = c[0];
+        green[i] = c[1];
+        red[i] = c[2];
+      }
+    }
+  });
 }
 
 void DepthToCloudInto(const cv::Mat& depth, const cv::Mat& color, const PinholeCamera& camera,

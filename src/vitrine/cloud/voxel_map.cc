@@ -25,6 +25,24 @@ inline int FloorInt(float x) {
   return i - (static_cast<float>(i) > x);
 }
 
+// Four-lane vectors (GCC/Clang vector extensions: SSE2 on x86-64, NEON on arm64): a point
+// or run is (x, y, z, count) and (r, g, b, 0), one register each.
+using F4 = float __attribute__((vector_size(16)));
+using I4 = std::int32_t __attribute__((vector_size(16)));
+// True when every lane of a comparison result is set.
+inline bool AllSet(I4 m) {
+#if defined(__SSE2__)
+  return _mm_movemask_epi8(reinterpret_cast<__m128i>(m)) == 0xFFFF;
+#else
+  return (m[0] & m[1] & m[2] & m[3]) == -1;
+#endif
+}
+inline I4 FloorI4(F4 v) {  // for |v| < 2^31
+  const I4 i = __builtin_convertvector(v, I4);
+  return i + (__builtin_convertvector(i, F4) > v);  // (a true comparison lane is -1)
+}
+inline F4 Select(I4 mask, F4 v) { return reinterpret_cast<F4>(reinterpret_cast<I4>(v) & mask); }  // v where mask, else 0
+
 // Voxels are grouped in blocks of 4 x 4 x 4 that hold their voxels' data side by side:
 // a frame's points, in pixel order, need one hash lookup per run of neighbouring pixels,
 // and each point then updates its voxel in a block that is already in cache.
@@ -49,7 +67,7 @@ static_assert(sizeof(Voxel) == 16);
 // round((old_k * w + add_k) / total), with the run's sums `add` already in the lanes'
 // units; lanes 3 and 7 get n and hits/misses. SSE2 (the x86-64 baseline) does the eight
 // lanes at once; the scalar path (other architectures) does the same arithmetic.
-inline void BlendVoxel(Voxel& v, const Eigen::Vector3f& add_mean, const Eigen::Vector3f& add_rgb, float w, float inv_total,
+inline void BlendVoxel(Voxel& v, F4 add_mean, F4 add_rgb, float w, float inv_total,
                        std::uint16_t n, std::uint8_t hits) {
 #if defined(__SSE2__)
   const __m128i raw = _mm_loadu_si128(reinterpret_cast<const __m128i*>(&v));
@@ -64,8 +82,8 @@ inline void BlendVoxel(Voxel& v, const Eigen::Vector3f& add_mean, const Eigen::V
     return _mm_sub_epi32(_mm_cvttps_epi32(t), _mm_set1_epi32(32768));  // biased for the signed pack
   };
   // (Built in registers: a vector load of values just stored one by one stalls.)
-  const __m128i lo = blend(_mm_unpacklo_epi16(raw, zero), _mm_setr_ps(add_mean.x(), add_mean.y(), add_mean.z(), 0.0f));
-  const __m128i hi = blend(_mm_unpackhi_epi16(raw, zero), _mm_setr_ps(add_rgb.x(), add_rgb.y(), add_rgb.z(), 0.0f));
+  const __m128i lo = blend(_mm_unpacklo_epi16(raw, zero), reinterpret_cast<__m128>(add_mean));  // (lane 3 replaced below)
+  const __m128i hi = blend(_mm_unpackhi_epi16(raw, zero), reinterpret_cast<__m128>(add_rgb));
   __m128i out = _mm_xor_si128(_mm_packs_epi32(lo, hi), _mm_set1_epi16(static_cast<short>(0x8000)));
   out = _mm_insert_epi16(out, n, 3);
   out = _mm_insert_epi16(out, hits | (v.misses << 8), 7);
@@ -140,6 +158,15 @@ class BlockStore {
     return headers_.capacity() * sizeof(BlockHeader) + pages_.size() * kPage * sizeof(BlockVoxels) +
            pages_.capacity() * sizeof(void*);
   }
+  // Raw pointers for the hot loops (values captured by them cannot be aliased by their
+  // stores, unlike members reached through the store); valid until the store grows.
+  struct View {
+    BlockHeader* headers;
+    const std::unique_ptr<BlockVoxels[]>* pages;
+    BlockHeader& header(std::size_t i) const { return headers[i]; }
+    Voxel* voxels(std::size_t i) const { return pages[i / kPage][i % kPage].voxel.data(); }
+  };
+  View view() { return {headers_.data(), pages_.data()}; }
   // A new block (header reset); returns its index.
   std::uint32_t Append() {
     if (headers_.size() == pages_.size() * kPage) pages_.push_back(std::make_unique_for_overwrite<BlockVoxels[]>(kPage));
@@ -158,8 +185,8 @@ class BlockCache {
  public:
   BlockCache() { key_.fill(kNoKey); }
   template <typename Lookup>
-  std::uint32_t Get(const Eigen::Vector3i& cell, Lookup&& lookup) {
-    const std::uint64_t key = PackCell(cell.x() >> kBlockShift, cell.y() >> kBlockShift, cell.z() >> kBlockShift);
+  std::uint32_t Get(I4 cell, Lookup&& lookup) {
+    const std::uint64_t key = PackCell(cell[0] >> kBlockShift, cell[1] >> kBlockShift, cell[2] >> kBlockShift);
     const std::size_t i = (key * 0x9E3779B97F4A7C15ull) >> (64 - kBits);
     if (key_[i] != key) {
       key_[i] = key;
@@ -179,44 +206,81 @@ class BlockCache {
 
 namespace detail {
 struct PointRun {
-  Eigen::Vector3i cell;   // voxel coordinates
-  Eigen::Vector3f sum;    // sum of the points
-  Eigen::Vector3f rgb;    // sum of their colours
-  float n;                // number of points
+  I4 cell;  // voxel coordinates; lane 3 is 0
+  F4 sum;   // sum of the points; lane 3: their number
+  F4 rgb;   // sum of their colours; lane 3 is 0
 };
 
-// Runs of a band of rows: filled in place (the last run is the open one), capacity kept
-// from frame to frame.
+// The runs of a band of rows. First filled by AppendRuns (the last run is the open one);
+// then VoxelMap::PrepareRuns sums the runs of each voxel and files them by their block in
+// three segments: in the map's half 0, in half 1, missing (made by InsertRuns). Capacity
+// is kept from frame to frame.
 class RunBuffer {
  public:
+  struct Segment {
+    PointRun* runs;
+    std::uint32_t* blocks;  // each run's block
+    std::size_t size;
+  };
   void Reset(std::size_t capacity) {
     if (capacity > capacity_) {
-      data_ = std::make_unique_for_overwrite<PointRun[]>(capacity);
-      block_ = std::make_unique_for_overwrite<std::uint32_t[]>(capacity);
+      for (int k = 0; k < 2; ++k) {
+        data_[k] = std::make_unique_for_overwrite<PointRun[]>(capacity);
+        block_[k] = std::make_unique_for_overwrite<std::uint32_t[]>(capacity);
+      }
       capacity_ = capacity;
     }
     size_ = 0;
-    missing_blocks = true;
+    segment_end_ = {0, 0};
   }
-  PointRun* data() { return data_.get(); }
-  const PointRun* data() const { return data_.get(); }
+  PointRun* data() { return data_[0].get(); }
+  std::uint32_t* block() { return block_[0].get(); }
   std::size_t size() const { return size_; }
   void Resize(std::size_t n) { size_ = n; }
-  // Each run's block in the map (VoxelMap::FindBlocks), CellMap::kNone where missing.
-  std::uint32_t* block() { return block_.get(); }
-  const std::uint32_t* block() const { return block_.get(); }
-  bool missing_blocks = true;  // some run's block is missing (or not looked up yet)
+  // Segment k in [0, 3) after PrepareRuns: half 0, half 1, missing block.
+  Segment segment(int k) const {
+    const std::size_t begin = k == 0 ? 0 : segment_end_[k - 1], end = k == 2 ? size_ : segment_end_[k];
+    return {data_[0].get() + begin, block_[0].get() + begin, end - begin};
+  }
+  void SetSegments(std::size_t end0, std::size_t end1) { segment_end_ = {end0, end1}; }
+  // Second arrays of the same capacity, for reordering; Swap makes them the first.
+  PointRun* spare_data() { return data_[1].get(); }
+  std::uint32_t* spare_block() { return block_[1].get(); }
+  void Swap() {
+    std::swap(data_[0], data_[1]);
+    std::swap(block_[0], block_[1]);
+  }
 
  private:
-  std::unique_ptr<PointRun[]> data_;
-  std::unique_ptr<std::uint32_t[]> block_;
+  std::array<std::unique_ptr<PointRun[]>, 2> data_;
+  std::array<std::unique_ptr<std::uint32_t[]>, 2> block_;
   std::size_t capacity_ = 0, size_ = 0;
+  std::array<std::size_t, 2> segment_end_{0, 0};
+};
+
+// State for PrepareRuns, one per thread and map: a direct-mapped table from voxel to its
+// summed run in the band (emptied through the runs it points to; a voxel that loses its
+// slot to another just starts a second run, which InsertRuns adds the same), and the map's
+// block ids seen during the frame.
+class RunMerger {
+ public:
+  static constexpr int kBits = 13;
+  static constexpr std::size_t kSlots = std::size_t{1} << kBits;
+  RunMerger() : slot(kSlots, 0) {}
+  static std::size_t SlotOf(I4 cell) {
+    const std::uint32_t h = static_cast<std::uint32_t>(cell[0]) * 0x8DA6B343u ^ static_cast<std::uint32_t>(cell[1]) * 0xD8163841u ^
+                            static_cast<std::uint32_t>(cell[2]) * 0xCB1AB31Fu;
+    return h >> (32 - kBits);
+  }
+  std::vector<std::uint32_t> slot;  // 1 + index of the voxel's run; 0: empty
+  BlockCache blocks;
 };
 }  // namespace detail
 
 namespace {
 using detail::PointRun;
 using detail::RunBuffer;
+using detail::RunMerger;
 
 // Appends every step-th of points [0, n) of the arrays (those kept, keep[i] != 0) to
 // `out` as runs: consecutive points in one voxel are summed, so the map is touched once
@@ -229,20 +293,23 @@ void AppendRuns(const float* x, const float* y, const float* z, const float* red
   PointRun* const base = out.data();
   std::ptrdiff_t last = static_cast<std::ptrdiff_t>(out.size()) - 1;
   // The open run; a cell no point reaches when there is none.
-  PointRun run = last >= 0 ? base[last] : PointRun{{kMaxCellIndex, 0, 0}, {0, 0, 0}, {0, 0, 0}, 0};
+  PointRun run = last >= 0 ? base[last] : PointRun{I4{kMaxCellIndex, 0, 0, 0}, F4{}, F4{}};
+  const F4 scale = {inv, inv, inv, 0.0f};
   constexpr float kLimit = kMaxCellIndex - 1;
+  const F4 limit = {kLimit, kLimit, kLimit, kLimit};
+  const I4 no_sign = {0x7FFFFFFF, 0x7FFFFFFF, 0x7FFFFFFF, 0x7FFFFFFF};
   for (int i = 0; i < n; i += step) {
     if (!keep[i]) continue;
-    const float sx = x[i] * inv, sy = y[i] * inv, sz = z[i] * inv;
-    if (!(std::abs(sx) < kLimit && std::abs(sy) < kLimit && std::abs(sz) < kLimit)) continue;  // non-finite, off the grid
-    const Eigen::Vector3i cell(FloorInt(sx), FloorInt(sy), FloorInt(sz));
-    const bool same = (cell.x() == run.cell.x()) & (cell.y() == run.cell.y()) & (cell.z() == run.cell.z());
+    const F4 p = {x[i], y[i], z[i], 1.0f};
+    const F4 s = p * scale;
+    if (!AllSet(reinterpret_cast<F4>(reinterpret_cast<I4>(s) & no_sign) < limit)) continue;  // non-finite, off the grid
+    const I4 cell = FloorI4(s);
+    const bool same = AllSet(cell == run.cell);
     last += !same;
-    const float k = static_cast<float>(static_cast<int>(same));  // (a select would become a branch)
+    const I4 keep_sum = I4{} - static_cast<std::int32_t>(same);  // all ones when the run goes on
     run.cell = cell;
-    run.sum = run.sum * k + Eigen::Vector3f(x[i], y[i], z[i]);
-    run.rgb = run.rgb * k + Eigen::Vector3f(red[i], green[i], blue[i]);
-    run.n = run.n * k + 1.0f;
+    run.sum = Select(keep_sum, run.sum) + p;
+    run.rgb = Select(keep_sum, run.rgb) + F4{red[i], green[i], blue[i], 0.0f};
     base[last] = run;
   }
   out.Resize(static_cast<std::size_t>(last + 1));
@@ -374,20 +441,57 @@ void VoxelMap::Insert(const std::vector<Eigen::Vector3f>& points, const std::vec
     }
     AppendRuns(a, a + kChunk, a + 2 * kChunk, a + 3 * kChunk, a + 4 * kChunk, a + 5 * kChunk, keep.data(), n, 1, inv, runs[0]);
   }
-  FindBlocks(runs[0]);
+  RunMerger merger;
+  PrepareRuns(runs[0], merger);
   InsertRuns(runs, 0);
 }
 
-void VoxelMap::FindBlocks(RunBuffer& runs) const {
+void VoxelMap::PrepareRuns(RunBuffer& runs, RunMerger& merger) const {
   const Impl& im = *impl_;
-  BlockCache cache;
-  bool missing = false;
-  for (std::size_t i = 0; i < runs.size(); ++i) {
-    const std::uint32_t id = cache.Get(runs.data()[i].cell, [&](std::uint64_t key) { return im.block_index.Find(key); });
-    runs.block()[i] = id;
-    missing |= id == CellMap::kNone;
+  // A voxel of a band is cut into runs by every row it spans (~2 each): summed first.
+  // Branch-free (whether a run continues a voxel is a coin toss): each run is added to
+  // its voxel's run (found in the table) or starts a new one.
+  const PointRun* const raw = runs.data();
+  PointRun* const merged = runs.spare_data();
+  const std::size_t n_raw = runs.size();
+  std::size_t n = 0;
+  std::uint32_t* const slot = merger.slot.data();
+  for (std::size_t i = 0; i < n_raw; ++i) {
+    const PointRun& r = raw[i];
+    const std::size_t h = RunMerger::SlotOf(r.cell);
+    const std::uint32_t e = slot[h];
+    const std::size_t j = e == 0 ? n : e - 1;
+    const bool hit = (e != 0) & AllSet(merged[j].cell == r.cell);
+    const std::size_t k = hit ? j : n;
+    const I4 keep = I4{} - static_cast<std::int32_t>(hit);  // a new run's old content (garbage) is masked out
+    PointRun& m = merged[k];
+    m.sum = Select(keep, m.sum) + r.sum;
+    m.rgb = Select(keep, m.rgb) + r.rgb;
+    m.cell = r.cell;
+    slot[h] = static_cast<std::uint32_t>(k + 1);
+    n += !hit;
   }
-  runs.missing_blocks = missing;
+  for (std::size_t j = 0; j < n; ++j) slot[RunMerger::SlotOf(merged[j].cell)] = 0;
+  // Each voxel's block, then the runs in three segments by the block's half (missing
+  // last), keeping their order within each.
+  std::uint32_t* const ids = runs.spare_block();
+  std::array<std::size_t, 3> count{0, 0, 0};
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::uint32_t id = merger.blocks.Get(merged[i].cell, [&](std::uint64_t key) { return im.block_index.Find(key); });
+    ids[i] = id;
+    ++count[id == CellMap::kNone ? 2 : HalfOf(id)];
+  }
+  std::array<std::size_t, 3> next{0, count[0], count[0] + count[1]};
+  PointRun* const to = runs.data();
+  std::uint32_t* const to_block = runs.block();
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::uint32_t id = ids[i];
+    const std::size_t j = next[id == CellMap::kNone ? 2 : HalfOf(id)]++;
+    to[j] = merged[i];
+    to_block[j] = id;
+  }
+  runs.Resize(n);
+  runs.SetSegments(count[0], count[0] + count[1]);
 }
 
 void VoxelMap::InsertRuns(std::vector<RunBuffer>& lists, int threads) {
@@ -396,64 +500,77 @@ void VoxelMap::InsertRuns(std::vector<RunBuffer>& lists, int threads) {
   const float inv_voxel = static_cast<float>(1.0 / options_.voxel_size);
   Impl& im = *impl_;
   const std::uint32_t frame = ++im.frame;
-  // Blocks missing from the map (FindBlocks) are made first, on one thread (after the
+  // Blocks missing from the map (PrepareRuns) are made first, on one thread (after the
   // first frames of a place, few are new).
   {
     BlockCache cache;
     for (RunBuffer& list : lists) {
-      if (!list.missing_blocks) continue;
-      for (std::size_t i = 0; i < list.size(); ++i) {
-        std::uint32_t& id = list.block()[i];
-        if (id == CellMap::kNone) id = cache.Get(list.data()[i].cell, [&](std::uint64_t key) { return im.BlockFor(key); });
+      const RunBuffer::Segment missing = list.segment(2);
+      for (std::size_t i = 0; i < missing.size; ++i) {
+        missing.blocks[i] = cache.Get(missing.runs[i].cell, [&](std::uint64_t key) { return im.BlockFor(key); });
       }
     }
   }
+  // Adds a run to its voxel.
+  // Adds a run to its voxel; returns 1 when the voxel is new. (Captures by value: the
+  // voxels' byte stores could alias anything reached through a reference.)
+  const BlockStore::View blocks = im.blocks.view();
+  auto apply = [blocks, frame, cap, max_count, inv_voxel](const PointRun& run, std::uint32_t id) {
+    BlockHeader& b = blocks.header(id);
+    const int slot = SlotOf(run.cell[0], run.cell[1], run.cell[2]);
+    Voxel& v = blocks.voxels(id)[slot];
+    const std::uint64_t bit = 1ull << slot;
+    int added = 0;
+    if (!(b.used & bit)) {
+      b.used |= bit;
+      v = Voxel{{0, 0, 0}, 0, {0, 0, 0}, 0, 0};
+      added = 1;
+    }
+    // (Branch-free: whether a run is its block's first of the frame is hard to predict.)
+    const std::uint64_t hit_now = b.frame == frame ? b.hit_now : 0;
+    b.frame = frame;
+    // The voxel's first points of this frame give it its hit (one per frame; branch-free:
+    // whether a run is a voxel's first is a coin toss), and its means stand for at most
+    // `cap` points of earlier frames: old evidence fades, so the map can change.
+    const int first = !(hit_now & bit);
+    b.hit_now = hit_now | bit;
+    const auto hits = static_cast<std::uint8_t>(v.hits + (first & (v.hits < max_count)));
+    const float n_old = static_cast<float>(v.n);
+    const float w = n_old - static_cast<float>(first) * std::max(0.0f, n_old - cap);  // (a select would branch)
+    const float count = run.sum[3];
+    const float total = w + count;
+    // The run's sums in the lanes' units: positions relative to the voxel's corner in
+    // 1/kUnit of its edge, colours in 1/256.
+    const F4 add_mean = (run.sum * inv_voxel - __builtin_convertvector(run.cell, F4) * count) * Voxel::kUnit;
+    BlendVoxel(v, add_mean, run.rgb * 256.0f, w, 1.0f / total, static_cast<std::uint16_t>(std::min(total, 65535.0f)), hits);
+    return added;
+  };
   // Then the voxels are updated in two halves of the blocks, side by side: each block (and so
   // each voxel) has one owner, which applies its runs in list order, so the map is the
   // same whatever the thread count.
   std::size_t added[2] = {0, 0};
-  ParallelFor(2, threads, [&](int begin, int end) {
+  ParallelFor(2, threads, [&lists, &added, blocks, apply](int begin, int end) {
     for (int part = begin; part < end; ++part) {
       std::size_t new_voxels = 0;
       for (const RunBuffer& list : lists) {
-        const PointRun* runs = list.data();
-        const std::uint32_t* ids = list.block();
-        const std::size_t n = list.size();
+        const RunBuffer::Segment own = list.segment(part);
+        const PointRun* runs = own.runs;
+        const std::uint32_t* ids = own.blocks;
+        const std::size_t n = own.size;
         constexpr std::size_t kAhead = 16;  // voxels prefetched this many runs ahead
         for (std::size_t i = 0; i < n; ++i) {
-          if (i + kAhead < n && HalfOf(ids[i + kAhead]) == part) {
-            const Eigen::Vector3i& c = runs[i + kAhead].cell;
-            __builtin_prefetch(im.blocks.voxels(ids[i + kAhead]) + SlotOf(c.x(), c.y(), c.z()), 1);
+          if (i + kAhead < n) {
+            const I4 c = runs[i + kAhead].cell;
+            __builtin_prefetch(blocks.voxels(ids[i + kAhead]) + SlotOf(c[0], c[1], c[2]), 1);
+            __builtin_prefetch(&blocks.header(ids[i + kAhead]), 1);
           }
-          const std::uint32_t id = ids[i];
-          if (HalfOf(id) != part) continue;
-          const PointRun& run = runs[i];
-          BlockHeader& b = im.blocks.header(id);
-          const int slot = SlotOf(run.cell.x(), run.cell.y(), run.cell.z());
-          Voxel& v = im.blocks.voxels(id)[slot];
-          const std::uint64_t bit = 1ull << slot;
-          if (!(b.used & bit)) {
-            b.used |= bit;
-            v = Voxel{{0, 0, 0}, 0, {0, 0, 0}, 0, 0};
-            ++new_voxels;
-          }
-          if (b.frame != frame) {
-            b.frame = frame;
-            b.hit_now = 0;
-          }
-          // The voxel's first points of this frame give it its hit (one per frame; branch-free:
-          // whether a run is a voxel's first is a coin toss), and its means stand for at most
-          // `cap` points of earlier frames: old evidence fades, so the map can change.
-          const int first = !(b.hit_now & bit);
-          b.hit_now |= bit;
-          const auto hits = static_cast<std::uint8_t>(v.hits + (first & (v.hits < max_count)));
-          const float n_old = static_cast<float>(v.n);
-          const float w = n_old - static_cast<float>(first) * std::max(0.0f, n_old - cap);  // (a select would branch)
-          const float total = w + run.n;
-          // The run's sums in the lanes' units: positions relative to the voxel's corner in
-          // 1/kUnit of its edge, colours in 1/256.
-          const Eigen::Vector3f add_mean = (run.sum * inv_voxel - run.cell.cast<float>() * run.n) * Voxel::kUnit;
-          BlendVoxel(v, add_mean, run.rgb * 256.0f, w, 1.0f / total, static_cast<std::uint16_t>(std::min(total, 65535.0f)), hits);
+          new_voxels += apply(runs[i], ids[i]);
+        }
+      }
+      for (const RunBuffer& list : lists) {  // runs of blocks made this frame
+        const RunBuffer::Segment made = list.segment(2);
+        for (std::size_t i = 0; i < made.size; ++i) {
+          if (HalfOf(made.blocks[i]) == part) new_voxels += apply(made.runs[i], made.blocks[i]);
         }
       }
       added[part] = new_voxels;
@@ -517,6 +634,8 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
   const float cx = static_cast<float>((camera.cx + 0.5) / w), cy = static_cast<float>((camera.cy + 0.5) / w);
   const float margin = static_cast<float>(options_.free_margin);
   const float sigmas = static_cast<float>(options_.noise_sigmas);
+  const int max_count = options_.max_count, min_misses = options_.min_misses;
+  const float miss_ratio = static_cast<float>(options_.miss_ratio);
   // Blocks wholly outside the view frustum are skipped without touching their voxels
   // (most of a room map lies outside any one view). Side planes through the camera
   // centre, inward unit normals: u >= 0, u < pw, v >= 0, v < ph.
@@ -585,6 +704,17 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
     // frame's test visits ~10^5 voxels spread over the map).
     constexpr int kSub = 256;
     int tested[kSub];
+    // Local copies for the voxel loop: its byte stores could alias anything reached through
+    // a reference, which would then be reloaded for every voxel.
+    const Eigen::Matrix3f Rv = R * vs;  // camera-frame offsets of one voxel edge along x, y, z
+    const Eigen::Vector3f tc = t;
+    const float fxc = fx, fyc = fy, cxc = cx, cyc = cy, Wc = W, Hc = H, margin_c = margin, sigmas_c = sigmas;
+    const float ratio = miss_ratio;
+    const int cap = max_count, min_m = min_misses;
+    const float* const depth = pooled.nearest.ptr<float>(0);
+    const std::size_t depth_step = pooled.nearest.step1();
+    const BlockStore::View blocks = im.blocks.view();
+    std::uint64_t* const removal = remove.data();
     for (int s0 = begin; s0 < end; s0 += kSub) {
       int count = 0;
       for (int bi = s0; bi < std::min(end, s0 + kSub); ++bi) {
@@ -603,23 +733,29 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
       for (int k = 0; k < count; ++k) {
         prefetch(k + kAhead);
         const int bi = tested[k];
-        Voxel* const voxel = im.blocks.voxels(bi);
-        const Eigen::Vector3i b_origin = im.blocks.header(bi).origin;
-        for (std::uint64_t m = candidates(im.blocks.header(bi)); m != 0; m &= m - 1) {
+        Voxel* const voxel = blocks.voxels(bi);
+        const BlockHeader& header = blocks.header(bi);
+        const Eigen::Vector3f p0 = Rv * header.origin.cast<float>() + tc;
+        for (std::uint64_t m = candidates(header); m != 0; m &= m - 1) {
           const int slot = std::countr_zero(m);
           Voxel& c = voxel[slot];
-          const Eigen::Vector3f p = R * im.Centroid(b_origin, slot, c, vs) + t;
+          // The centroid, from the block's corner, in the camera frame.
+          const Eigen::Vector3f in_block(static_cast<float>(slot & kBlockMask) + c.mean[0] * (1.0f / Voxel::kUnit),
+                                         static_cast<float>((slot >> kBlockShift) & kBlockMask) + c.mean[1] * (1.0f / Voxel::kUnit),
+                                         static_cast<float>(slot >> (2 * kBlockShift)) + c.mean[2] * (1.0f / Voxel::kUnit));
+          const Eigen::Vector3f p = p0 + Rv * in_block;
           if (!(p.z() > 0)) continue;
           const float inv_z = 1.0f / p.z();
-          const float fu = fx * p.x() * inv_z + cx, fv = fy * p.y() * inv_z + cy;
-          if (!(fu >= 0 && fv >= 0 && fu < pw && fv < ph)) continue;
-          const float d = pooled.nearest.ptr<float>(static_cast<int>(fv))[static_cast<int>(fu)];
+          const float fu = fxc * p.x() * inv_z + cxc, fv = fyc * p.y() * inv_z + cyc;
+          if (!(fu >= 0 && fv >= 0 && fu < Wc && fv < Hc)) continue;
+          const float d = depth[static_cast<std::size_t>(fv) * depth_step + static_cast<std::size_t>(fu)];
           if (!(d > 0)) continue;  // no depth, or masked
           const float zq = p.z() - 0.4f;
           const float sigma = 0.0012f + 0.0019f * zq * zq;
-          if (d > p.z() + std::max(margin, sigmas * sigma)) {  // the camera sees past this voxel: free now
-            if (c.misses < options_.max_count) ++c.misses;  // (max_count <= 255)
-            if (c.misses >= options_.min_misses && c.misses > options_.miss_ratio * c.hits) remove[bi] |= 1ull << slot;
+          if (d > p.z() + std::max(margin_c, sigmas_c * sigma)) {  // the camera sees past this voxel: free now
+            const int misses = c.misses + (c.misses < cap);  // (max_count <= 255)
+            c.misses = static_cast<std::uint8_t>(misses);
+            if (misses >= min_m && misses > ratio * c.hits) removal[bi] |= 1ull << slot;
           }
         }
       }
@@ -716,6 +852,7 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
   const float inv_local = static_cast<float>(1.0 / options_.local.voxel_size);
   const float inv_global = static_cast<float>(1.0 / options_.global.voxel_size);
   ParallelFor(bands, 0, [&](int begin, int end) {
+    RunMerger local_merger, global_merger;  // per map: they cache its block ids
     for (int band = begin; band < end; ++band) {
       const int r0 = band * kBandRows, r1 = std::min(frame.rows(), (band + 1) * kBandRows);
       const std::size_t capacity = static_cast<std::size_t>(r1 - r0) * frame.columns();
@@ -734,8 +871,8 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
                      row.keep.data(), n, gs, inv_global, global);
         }
       }
-      local_.FindBlocks(local);
-      global_.FindBlocks(global);
+      local_.PrepareRuns(local, local_merger);
+      global_.PrepareRuns(global, global_merger);
     }
   });
   lap(sec.backproject);

@@ -10,11 +10,11 @@
 // are removed once misses outweigh hits and have been seen several times.
 //
 // Voxels live in hashed 4x4x4 blocks. A frame's points, in pixel order, are first summed
-// over runs of consecutive points in one voxel (neighbouring pixels); each run then
-// updates its voxel, in a block found through a small cache in front of the hash, and
-// two threads update the two halves of the blocks side by side. LocalGlobalMap builds
-// both maps' runs while back-projecting, in parallel over bands of rows, without
-// storing the frame's points. Results do not depend on the thread count.
+// over runs of consecutive points in one voxel (neighbouring pixels), then the runs of
+// one voxel within a band of rows are summed; each sum then updates its voxel, in a block
+// found through a small cache in front of the hash, and two threads update the two halves
+// of the blocks side by side. LocalGlobalMap builds both maps' runs while
+// back-projecting, in parallel over bands of rows, without storing the frame's points. Results do not depend on the thread count.
 #include <Eigen/Geometry>
 #include <memory>
 #include <opencv2/core.hpp>
@@ -26,6 +26,7 @@ namespace vitrine::cloud {
 
 namespace detail {
 class RunBuffer;  // runs of consecutive points of one voxel, summed (voxel_map.cc)
+class RunMerger;  // sums the runs of one voxel in a band, finds their blocks
 }
 
 struct VoxelMapOptions {
@@ -86,9 +87,10 @@ class VoxelMap {
 
  private:
   friend class LocalGlobalMap;
-  // Looks up the block of every run (read only: several threads may call it at once).
-  void FindBlocks(detail::RunBuffer& runs) const;
-  // Adds the runs of the lists (their blocks looked up by FindBlocks since the map last
+  // Sums the runs of each voxel and looks up their blocks (read only: several threads may
+  // call it at once, each with its own merger).
+  void PrepareRuns(detail::RunBuffer& runs, detail::RunMerger& merger) const;
+  // Adds the runs of the lists (prepared by PrepareRuns since the map last
   // changed), in order, as the points of one frame; up to `threads` threads (0: all).
   void InsertRuns(std::vector<detail::RunBuffer>& lists, int threads);
 
