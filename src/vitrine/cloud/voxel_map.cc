@@ -41,6 +41,20 @@ inline I4 FloorI4(F4 v) {  // for |v| < 2^31
   const I4 i = __builtin_convertvector(v, I4);
   return i + (__builtin_convertvector(i, F4) > v);  // (a true comparison lane is -1)
 }
+// Bit k set when lane k of a comparison result is set.
+inline int LaneBits(I4 m) {
+#if defined(__SSE2__)
+  return _mm_movemask_ps(reinterpret_cast<__m128>(m));
+#else
+  return (m[0] & 1) | (m[1] & 2) | (m[2] & 4) | (m[3] & 8);
+#endif
+}
+inline F4 Max(F4 a, F4 b) { return a > b ? a : b; }
+inline F4 Min(F4 a, F4 b) { return a < b ? a : b; }
+inline float LaneMax(F4 a) { return std::max(std::max(a[0], a[1]), std::max(a[2], a[3])); }
+inline float LaneMin(F4 a) { return std::min(std::min(a[0], a[1]), std::min(a[2], a[3])); }
+constexpr F4 kLaneX = {0.0f, 1.0f, 2.0f, 3.0f};
+constexpr I4 kLaneBit = {1, 2, 4, 8};
 inline F4 Select(I4 mask, F4 v) { return reinterpret_cast<F4>(reinterpret_cast<I4>(v) & mask); }  // v where mask, else 0
 
 // Voxels are grouped in blocks of 4 x 4 x 4 that hold their voxels' data side by side:
@@ -588,21 +602,35 @@ void PoolDepth(const cv::Mat& depth, const cv::Mat& mask, int w, PooledDepth& ou
   out.window = w;
   const int pw = depth.cols / w, ph = depth.rows / w;
   out.nearest.create(ph, pw, CV_32F);
+  const int width = pw * w;
   ParallelFor(ph, 0, [&](int begin, int end) {
+    // Per block row: the nearest valid sample of each column over the window's rows, then
+    // of each window of columns (unit-stride loops over rows, which the compiler vectorises).
+    std::vector<float> column(width);
+    float* col = column.data();
+    constexpr float kInf = std::numeric_limits<float>::infinity();
     for (int by = begin; by < end; ++by) {
-      float* o = out.nearest.ptr<float>(by);
-      for (int bx = 0; bx < pw; ++bx) o[bx] = std::numeric_limits<float>::infinity();
+      std::fill_n(col, width, kInf);
       for (int y = by * w; y < (by + 1) * w; ++y) {
         const float* d = depth.ptr<float>(y);
-        const std::uint8_t* m = mask.empty() ? nullptr : mask.ptr<std::uint8_t>(y);
-        for (int bx = 0; bx < pw; ++bx) {
-          float lo = o[bx];
-          for (int x = bx * w; x < (bx + 1) * w; ++x) {
-            const float z = (m && m[x] == 0) || !(d[x] > 0) || !std::isfinite(d[x]) ? 0.0f : d[x];
-            lo = std::min(lo, z);
+        if (mask.empty()) {
+          for (int x = 0; x < width; ++x) {
+            const float z = (d[x] > 0) & (d[x] < kInf) ? d[x] : 0.0f;  // missing (0, NaN, inf) counts as 0
+            col[x] = std::min(col[x], z);
           }
-          o[bx] = lo;
+        } else {
+          const std::uint8_t* m = mask.ptr<std::uint8_t>(y);
+          for (int x = 0; x < width; ++x) {
+            const float z = (d[x] > 0) & (d[x] < kInf) & (m[x] != 0) ? d[x] : 0.0f;  // and masked
+            col[x] = std::min(col[x], z);
+          }
         }
+      }
+      float* o = out.nearest.ptr<float>(by);
+      for (int bx = 0; bx < pw; ++bx) {
+        float lo = col[bx * w];
+        for (int k = 1; k < w; ++k) lo = std::min(lo, col[bx * w + k]);
+        o[bx] = lo;
       }
     }
   }, 8);
@@ -671,16 +699,16 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
     const Eigen::Vector3f ex = R.col(0) * (vs * static_cast<float>(box.hi.x() - box.lo.x())),
                           ey = R.col(1) * (vs * static_cast<float>(box.hi.y() - box.lo.y())),
                           ez = R.col(2) * (vs * static_cast<float>(box.hi.z() - box.lo.z()));
-    float zmin = std::numeric_limits<float>::infinity();
-    float umin = zmin, vmin = zmin, umax = -zmin, vmax = -zmin;
-    for (int k = 0; k < 8; ++k) {
-      const Eigen::Vector3f q = c0 + ((k & 1) ? ex : Eigen::Vector3f::Zero()) + ((k & 2) ? ey : Eigen::Vector3f::Zero()) +
-                                ((k & 4) ? ez : Eigen::Vector3f::Zero());
-      zmin = std::min(zmin, q.z());
-      const float iz = 1.0f / q.z();
-      umin = std::min(umin, q.x() * iz), umax = std::max(umax, q.x() * iz);
-      vmin = std::min(vmin, q.y() * iz), vmax = std::max(vmax, q.y() * iz);
-    }
+    // The box's eight corners, four per vector: c0 + (0|ex) + (0|ey), then those + ez.
+    constexpr F4 kHasX = {0, 1, 0, 1}, kHasY = {0, 0, 1, 1};
+    const F4 qx = c0.x() + ex.x() * kHasX + ey.x() * kHasY, qy = c0.y() + ex.y() * kHasX + ey.y() * kHasY,
+             qz = c0.z() + ex.z() * kHasX + ey.z() * kHasY;
+    const F4 qx2 = qx + ez.x(), qy2 = qy + ez.y(), qz2 = qz + ez.z();
+    const F4 iz = 1.0f / qz, iz2 = 1.0f / qz2;
+    const F4 ua = qx * iz, ub = qx2 * iz2, va = qy * iz, vb = qy2 * iz2;
+    const float zmin = LaneMin(Min(qz, qz2));
+    const float umin = LaneMin(Min(ua, ub)), umax = LaneMax(Max(ua, ub));
+    const float vmin = LaneMin(Min(va, vb)), vmax = LaneMax(Max(va, vb));
     if (zmin > 0.05f) {
       const int u0 = std::max(0, static_cast<int>(std::floor(fx * umin + cx)));
       const int u1 = std::min(pw - 1, static_cast<int>(std::floor(fx * umax + cx)));
@@ -736,23 +764,38 @@ std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCam
         Voxel* const voxel = blocks.voxels(bi);
         const BlockHeader& header = blocks.header(bi);
         const Eigen::Vector3f p0 = Rv * header.origin.cast<float>() + tc;
-        for (std::uint64_t m = candidates(header); m != 0; m &= m - 1) {
-          const int slot = std::countr_zero(m);
-          Voxel& c = voxel[slot];
-          // The centroid, from the block's corner, in the camera frame.
-          const Eigen::Vector3f in_block(static_cast<float>(slot & kBlockMask) + c.mean[0] * (1.0f / Voxel::kUnit),
-                                         static_cast<float>((slot >> kBlockShift) & kBlockMask) + c.mean[1] * (1.0f / Voxel::kUnit),
-                                         static_cast<float>(slot >> (2 * kBlockShift)) + c.mean[2] * (1.0f / Voxel::kUnit));
-          const Eigen::Vector3f p = p0 + Rv * in_block;
-          if (!(p.z() > 0)) continue;
-          const float inv_z = 1.0f / p.z();
-          const float fu = fxc * p.x() * inv_z + cxc, fv = fyc * p.y() * inv_z + cyc;
-          if (!(fu >= 0 && fv >= 0 && fu < Wc && fv < Hc)) continue;
-          const float d = depth[static_cast<std::size_t>(fv) * depth_step + static_cast<std::size_t>(fu)];
-          if (!(d > 0)) continue;  // no depth, or masked
-          const float zq = p.z() - 0.4f;
-          const float sigma = 0.0012f + 0.0019f * zq * zq;
-          if (d > p.z() + std::max(margin_c, sigmas_c * sigma)) {  // the camera sees past this voxel: free now
+        const std::uint64_t test = candidates(header);
+        // Four voxels at a time: the four of a cache line (x = 0..3 in the block).
+        for (int line = 0; line < kBlockVoxels / 4; ++line) {
+          const int bits = static_cast<int>((test >> (4 * line)) & 0xF);
+          if (bits == 0) continue;
+          const Voxel* q = voxel + 4 * line;
+          auto mean = [q](int axis) {
+            return F4{static_cast<float>(q[0].mean[axis]), static_cast<float>(q[1].mean[axis]),
+                      static_cast<float>(q[2].mean[axis]), static_cast<float>(q[3].mean[axis])};
+          };
+          // The centroids, from the block's corner, in the camera frame.
+          const F4 lx = kLaneX + mean(0) * (1.0f / Voxel::kUnit);
+          const F4 ly = static_cast<float>(line & kBlockMask) + mean(1) * (1.0f / Voxel::kUnit);
+          const F4 lz = static_cast<float>(line >> kBlockShift) + mean(2) * (1.0f / Voxel::kUnit);
+          const F4 px = p0.x() + Rv(0, 0) * lx + Rv(0, 1) * ly + Rv(0, 2) * lz;
+          const F4 py = p0.y() + Rv(1, 0) * lx + Rv(1, 1) * ly + Rv(1, 2) * lz;
+          const F4 pz = p0.z() + Rv(2, 0) * lx + Rv(2, 1) * ly + Rv(2, 2) * lz;
+          const F4 inv_z = 1.0f / pz;
+          const F4 fu = fxc * px * inv_z + cxc, fv = fyc * py * inv_z + cyc;
+          const I4 inside = (pz > 0) & (fu >= 0) & (fv >= 0) & (fu < Wc) & (fv < Hc) & ((kLaneBit & bits) != 0);
+          if (LaneBits(inside) == 0) continue;
+          const I4 at = (__builtin_convertvector(fv, I4) * static_cast<std::int32_t>(depth_step) + __builtin_convertvector(fu, I4)) & inside;
+          const F4 d = {depth[at[0]], depth[at[1]], depth[at[2]], depth[at[3]]};  // (lanes outside read pixel 0)
+          const F4 zq = pz - 0.4f;
+          const F4 sigma = 0.0012f + 0.0019f * zq * zq;
+          const F4 tolerance = Max(F4{} + margin_c, sigmas_c * sigma);
+          // The camera sees past these voxels (where it has depth): free now.
+          const int free = LaneBits(inside & (d > 0) & (d > pz + tolerance));
+          for (int f = free; f != 0; f &= f - 1) {
+            const int lane = std::countr_zero(static_cast<unsigned>(f));
+            const int slot = 4 * line + lane;
+            Voxel& c = voxel[slot];
             const int misses = c.misses + (c.misses < cap);  // (max_count <= 255)
             c.misses = static_cast<std::uint8_t>(misses);
             if (misses >= min_m && misses > ratio * c.hits) removal[bi] |= 1ull << slot;
