@@ -509,22 +509,34 @@ void VoxelMap::PrepareRuns(RunBuffer& runs, RunMerger& merger) const {
 }
 
 void VoxelMap::InsertRuns(std::vector<RunBuffer>& lists, int threads) {
+  BeginInsert(lists);
+  std::size_t added[2] = {0, 0};
+  ParallelFor(2, threads, [&](int begin, int end) {
+    for (int part = begin; part < end; ++part) added[part] = InsertPart(lists, part);
+  });
+  impl_->voxels += added[0] + added[1];
+}
+
+void VoxelMap::BeginInsert(std::vector<RunBuffer>& lists) {
+  Impl& im = *impl_;
+  ++im.frame;
+  // Blocks missing from the map (PrepareRuns) are made first, on one thread (after the
+  // first frames of a place, few are new).
+  BlockCache cache;
+  for (RunBuffer& list : lists) {
+    const RunBuffer::Segment missing = list.segment(2);
+    for (std::size_t i = 0; i < missing.size; ++i) {
+      missing.blocks[i] = cache.Get(missing.runs[i].cell, [&](std::uint64_t key) { return im.BlockFor(key); });
+    }
+  }
+}
+
+std::size_t VoxelMap::InsertPart(const std::vector<RunBuffer>& lists, int part) {
   const float cap = static_cast<float>(options_.max_count);
   const int max_count = options_.max_count;
   const float inv_voxel = static_cast<float>(1.0 / options_.voxel_size);
   Impl& im = *impl_;
-  const std::uint32_t frame = ++im.frame;
-  // Blocks missing from the map (PrepareRuns) are made first, on one thread (after the
-  // first frames of a place, few are new).
-  {
-    BlockCache cache;
-    for (RunBuffer& list : lists) {
-      const RunBuffer::Segment missing = list.segment(2);
-      for (std::size_t i = 0; i < missing.size; ++i) {
-        missing.blocks[i] = cache.Get(missing.runs[i].cell, [&](std::uint64_t key) { return im.BlockFor(key); });
-      }
-    }
-  }
+  const std::uint32_t frame = im.frame;
   // Adds a run to its voxel.
   // Adds a run to its voxel; returns 1 when the voxel is new. (Captures by value: the
   // voxels' byte stores could alias anything reached through a reference.)
@@ -559,38 +571,32 @@ void VoxelMap::InsertRuns(std::vector<RunBuffer>& lists, int threads) {
     BlendVoxel(v, add_mean, run.rgb * 256.0f, w, 1.0f / total, static_cast<std::uint16_t>(std::min(total, 65535.0f)), hits);
     return added;
   };
-  // Then the voxels are updated in two halves of the blocks, side by side: each block (and so
+  // The voxels are updated in two halves of the blocks, side by side: each block (and so
   // each voxel) has one owner, which applies its runs in list order, so the map is the
   // same whatever the thread count.
-  std::size_t added[2] = {0, 0};
-  ParallelFor(2, threads, [&lists, &added, blocks, apply](int begin, int end) {
-    for (int part = begin; part < end; ++part) {
-      std::size_t new_voxels = 0;
-      for (const RunBuffer& list : lists) {
-        const RunBuffer::Segment own = list.segment(part);
-        const PointRun* runs = own.runs;
-        const std::uint32_t* ids = own.blocks;
-        const std::size_t n = own.size;
-        constexpr std::size_t kAhead = 16;  // voxels prefetched this many runs ahead
-        for (std::size_t i = 0; i < n; ++i) {
-          if (i + kAhead < n) {
-            const I4 c = runs[i + kAhead].cell;
-            __builtin_prefetch(blocks.voxels(ids[i + kAhead]) + SlotOf(c[0], c[1], c[2]), 1);
-            __builtin_prefetch(&blocks.header(ids[i + kAhead]), 1);
-          }
-          new_voxels += apply(runs[i], ids[i]);
-        }
+  std::size_t new_voxels = 0;
+  for (const RunBuffer& list : lists) {
+    const RunBuffer::Segment own = list.segment(part);
+    const PointRun* runs = own.runs;
+    const std::uint32_t* ids = own.blocks;
+    const std::size_t n = own.size;
+    constexpr std::size_t kAhead = 16;  // voxels prefetched this many runs ahead
+    for (std::size_t i = 0; i < n; ++i) {
+      if (i + kAhead < n) {
+        const I4 c = runs[i + kAhead].cell;
+        __builtin_prefetch(blocks.voxels(ids[i + kAhead]) + SlotOf(c[0], c[1], c[2]), 1);
+        __builtin_prefetch(&blocks.header(ids[i + kAhead]), 1);
       }
-      for (const RunBuffer& list : lists) {  // runs of blocks made this frame
-        const RunBuffer::Segment made = list.segment(2);
-        for (std::size_t i = 0; i < made.size; ++i) {
-          if (HalfOf(made.blocks[i]) == part) new_voxels += apply(made.runs[i], made.blocks[i]);
-        }
-      }
-      added[part] = new_voxels;
+      new_voxels += apply(runs[i], ids[i]);
     }
-  });
-  im.voxels += added[0] + added[1];
+  }
+  for (const RunBuffer& list : lists) {  // runs of blocks made this frame
+    const RunBuffer::Segment made = list.segment(2);
+    for (std::size_t i = 0; i < made.size; ++i) {
+      if (HalfOf(made.blocks[i]) == part) new_voxels += apply(made.runs[i], made.blocks[i]);
+    }
+  }
+  return new_voxels;
 }
 
 void PoolDepth(const cv::Mat& depth, const cv::Mat& mask, int w, PooledDepth& out) {
@@ -919,11 +925,28 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
     }
   });
   lap(sec.backproject);
-  // Each update is parallel inside (over halves of the map's blocks).
-  local_.InsertRuns(scratch.local_runs, 0);
-  lap(sec.insert_local);
-  global_.InsertRuns(scratch.global_runs, 0);
-  lap(sec.insert_global);
+  // Both maps' updates in one parallel loop over the halves of their blocks (the local
+  // map's halves first: they are the larger).
+  local_.BeginInsert(scratch.local_runs);
+  global_.BeginInsert(scratch.global_runs);
+  std::size_t added[4] = {0, 0, 0, 0};
+  double part_seconds[4] = {0, 0, 0, 0};
+  ParallelFor(4, 0, [&](int begin, int end) {
+    for (int part = begin; part < end; ++part) {
+      const auto start = Clock::now();
+      added[part] = part < 2 ? local_.InsertPart(scratch.local_runs, part) : global_.InsertPart(scratch.global_runs, part - 2);
+      part_seconds[part] = std::chrono::duration<double>(Clock::now() - start).count();
+    }
+  });
+  local_.impl_->voxels += added[0] + added[1];
+  global_.impl_->voxels += added[2] + added[3];
+  // The loop's time, shared between the maps by their parts' thread time.
+  const double local_share = part_seconds[0] + part_seconds[1], all = local_share + part_seconds[2] + part_seconds[3];
+  const auto t1 = Clock::now();
+  const double loop = std::chrono::duration<double>(t1 - t0).count();
+  sec.insert_local += all > 0 ? loop * local_share / all : loop;
+  sec.insert_global += all > 0 ? loop * (all - local_share) / all : 0;
+  t0 = t1;
   // Then free space, testing only voxels this frame did not hit: the frame does not see
   // through what it sees, and what it sees is most of what is in view.
   if (options_.carve_free_space && stats_.frames > 0) {
