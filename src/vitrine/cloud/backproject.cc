@@ -152,51 +152,6 @@ void DepthBackprojector::KeepRow(int r, std::vector<std::uint8_t>& keep) const {
   });
 }
 
-void DepthBackprojector::RowToWorld(int r, Row& out) const {
-  const int n = columns();
-  for (auto* a : {&out.x, &out.y, &out.z, &out.red, &out.green, &out.blue}) a->resize(n);
-  KeepRow(r, out.keep);
-  const int v = r * stride_;
-  const float* z_row = depth_.ptr<float>(v);
-  const float y_scale = (static_cast<float>(v) - cy_) * inv_fy_;
-  // Plain loops over arrays: the compiler vectorises them.
-  float* X = out.x.data();
-  float* Y = out.y.data();
-  float* Z = out.z.data();
-  const float r00 = R_(0, 0), r01 = R_(0, 1), r02 = R_(0, 2), r10 = R_(1, 0), r11 = R_(1, 1), r12 = R_(1, 2),
-              r20 = R_(2, 0), r21 = R_(2, 1), r22 = R_(2, 2);
-  const float t0 = t_.x(), t1 = t_.y(), t2 = t_.z();
-  const float cx = cx_, inv_fx = inv_fx_;
-  float* red = out.red.data();
-  float* green = out.green.data();
-  float* blue = out.blue.data();
-  const std::uint8_t* c_row = color_.empty() ? nullptr : color_.ptr<std::uint8_t>(v);
-  const int channels = color_.empty() ? 0 : color_.channels();
-  WithColumnStep(stride_, [&](auto step) {
-    for (int i = 0; i < n; ++i) {
-      const float z = z_row[i * step];
-      const float xc = (static_cast<float>(i * step) - cx) * inv_fx * z, yc = y_scale * z;
-      X[i] = r00 * xc + r01 * yc + r02 * z + t0;
-      Y[i] = r10 * xc + r11 * yc + r12 * z + t1;
-      Z[i] = r20 * xc + r21 * yc + r22 * z + t2;
-    }
-    if (channels == 0) {
-      std::fill_n(red, n, 0.0f);
-      std::fill_n(green, n, 0.0f);
-      std::fill_n(blue, n, 0.0f);
-    } else if (channels == 1) {
-      for (int i = 0; i < n; ++i) red[i] = green[i] = blue[i] = c_row[i * step];
-    } else {
-      for (int i = 0; i < n; ++i) {  // BGR or BGRA
-        const std::uint8_t* c = c_row + i * step * channels;
-        blue[i] = c[0];
-        green[i] = c[1];
-        red[i] = c[2];
-      }
-    }
-  });
-}
-
 void DepthToCloudInto(const cv::Mat& depth, const cv::Mat& color, const PinholeCamera& camera,
                       const BackprojectOptions& options, const cv::Mat& mask,
                       const Eigen::Isometry3d& world_from_camera, PointCloud& cloud) {
@@ -223,20 +178,17 @@ void DepthToCloudInto(const cv::Mat& depth, const cv::Mat& color, const PinholeC
   cloud.points.resize(offset[bands]);
   cloud.colors.resize(frame.with_color() ? offset[bands] : 0);
   ParallelFor(bands, 0, [&](int begin, int end) {
-    DepthBackprojector::Row row;
+    const bool with_color = frame.with_color();
     for (int b = begin; b < end; ++b) {
       std::size_t i = offset[b];
       for (int r = b * kBandRows; r < std::min(rows, (b + 1) * kBandRows); ++r) {
-        frame.RowToWorld(r, row);
-        for (std::size_t u = 0; u < row.keep.size(); ++u) {
-          if (!row.keep[u]) continue;
-          cloud.points[i] = Eigen::Vector3f(row.x[u], row.y[u], row.z[u]);
-          if (frame.with_color()) {  // the colours are whole numbers 0..255
-            cloud.colors[i] = {static_cast<std::uint8_t>(row.red[u]), static_cast<std::uint8_t>(row.green[u]),
-                               static_cast<std::uint8_t>(row.blue[u])};
+        frame.ForEachKept(r, [&](int, simd::F4 p, simd::F4 c) {
+          cloud.points[i] = Eigen::Vector3f(p[0], p[1], p[2]);
+          if (with_color) {  // the colours are whole numbers 0..255
+            cloud.colors[i] = {static_cast<std::uint8_t>(c[0]), static_cast<std::uint8_t>(c[1]), static_cast<std::uint8_t>(c[2])};
           }
           ++i;
-        }
+        });
       }
     }
   }, 4);

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "vitrine/cloud/point_cloud.h"
+#include "vitrine/cloud/simd4.h"
 #include "vitrine/core/camera.h"
 
 namespace vitrine::cloud {
@@ -54,16 +55,13 @@ class DepthBackprojector {
   int rows() const { return rows_; }
   bool with_color() const { return !color_.empty(); }
   const cv::Mat& depth() const { return depth_; }  // CV_32F
-  // Sampled row r: every sampled column's world point and colour (0 without a colour
-  // image) in separate arrays (vectorised), and keep[i] = 1 where the pixel is kept
-  // (depth in range, not masked); other columns hold unspecified values.
-  struct Row {
-    std::vector<float> x, y, z, red, green, blue;
-    std::vector<std::uint8_t> keep;
-  };
   int columns() const { return (depth_.cols + stride_ - 1) / stride_; }
-  void RowToWorld(int r, Row& out) const;
-  // Just the kept columns of sampled row r (keep[i] as above).
+  // Calls fn(i, point, colour) for every kept column i of sampled row r (depth in range,
+  // not masked), in order: point = (x, y, z, 1) in the world frame, colour = (r, g, b, 0),
+  // 0 without a colour image. Inline, so that per-pixel consumers compile into one loop.
+  template <typename Fn>
+  void ForEachKept(int r, Fn&& fn) const;
+  // Just the kept columns of sampled row r (keep[i] = 1 where column i is kept).
   void KeepRow(int r, std::vector<std::uint8_t>& keep) const;
 
  private:
@@ -73,6 +71,37 @@ class DepthBackprojector {
   float inv_fx_, inv_fy_, cx_, cy_, zmin_, zmax_;
   int stride_, rows_;
 };
+
+template <typename Fn>
+void DepthBackprojector::ForEachKept(int r, Fn&& fn) const {
+  using simd::F4;
+  const int n = columns(), v = r * stride_, step = stride_;
+  const float* z_row = depth_.ptr<float>(v);
+  const std::uint8_t* m_row = mask_.empty() ? nullptr : mask_.ptr<std::uint8_t>(v);
+  const std::uint8_t* c_row = color_.empty() ? nullptr : color_.ptr<std::uint8_t>(v);
+  const int channels = color_.empty() ? 0 : color_.channels();
+  // Column i at depth z is the world point z * (ray0 + i * ray_step) + origin.
+  const Eigen::Vector3f r0 = R_ * Eigen::Vector3f(-cx_ * inv_fx_, (static_cast<float>(v) - cy_) * inv_fy_, 1.0f);
+  const Eigen::Vector3f rs = R_.col(0) * (static_cast<float>(step) * inv_fx_);
+  const F4 ray0 = {r0.x(), r0.y(), r0.z(), 0.0f}, ray_step = {rs.x(), rs.y(), rs.z(), 0.0f};
+  const F4 origin = {t_.x(), t_.y(), t_.z(), 1.0f};
+  const float zmin = zmin_, zmax = zmax_;
+  for (int i = 0; i < n; ++i) {
+    const float z = z_row[i * step];
+    if (!((z >= zmin) & (z <= zmax) & (z > 0))) continue;  // (also rejects NaN)
+    if (m_row && !m_row[i * step]) continue;
+    const F4 p = (ray0 + static_cast<float>(i) * ray_step) * z + origin;
+    F4 c = {0.0f, 0.0f, 0.0f, 0.0f};
+    if (channels == 1) {
+      const float g = c_row[i * step];
+      c = F4{g, g, g, 0.0f};
+    } else if (channels > 1) {  // BGR or BGRA
+      const std::uint8_t* px = c_row + static_cast<std::ptrdiff_t>(i) * step * channels;
+      c = F4{static_cast<float>(px[2]), static_cast<float>(px[1]), static_cast<float>(px[0]), 0.0f};
+    }
+    fn(i, p, c);
+  }
+}
 
 // Rectified-pair path with cv::reprojectImageTo3D semantics: [X Y Z W] = Q [u v d 1],
 // P = (X/W, Y/W, Z/W). Invalid disparities (<= 0, non-finite) are skipped; depth

@@ -12,6 +12,7 @@
 #include <limits>
 
 #include "vitrine/cloud/backproject.h"
+#include "vitrine/cloud/simd4.h"
 #include "vitrine/cloud/spatial_hash.h"
 #include "vitrine/core/error.h"
 #include "vitrine/core/parallel.h"
@@ -25,37 +26,18 @@ inline int FloorInt(float x) {
   return i - (static_cast<float>(i) > x);
 }
 
-// Four-lane vectors (GCC/Clang vector extensions: SSE2 on x86-64, NEON on arm64): a point
-// or run is (x, y, z, count) and (r, g, b, 0), one register each.
-using F4 = float __attribute__((vector_size(16)));
-using I4 = std::int32_t __attribute__((vector_size(16)));
-// True when every lane of a comparison result is set.
-inline bool AllSet(I4 m) {
-#if defined(__SSE2__)
-  return _mm_movemask_epi8(reinterpret_cast<__m128i>(m)) == 0xFFFF;
-#else
-  return (m[0] & m[1] & m[2] & m[3]) == -1;
-#endif
-}
-inline I4 FloorI4(F4 v) {  // for |v| < 2^31
-  const I4 i = __builtin_convertvector(v, I4);
-  return i + (__builtin_convertvector(i, F4) > v);  // (a true comparison lane is -1)
-}
-// Bit k set when lane k of a comparison result is set.
-inline int LaneBits(I4 m) {
-#if defined(__SSE2__)
-  return _mm_movemask_ps(reinterpret_cast<__m128>(m));
-#else
-  return (m[0] & 1) | (m[1] & 2) | (m[2] & 4) | (m[3] & 8);
-#endif
-}
-inline F4 Max(F4 a, F4 b) { return a > b ? a : b; }
-inline F4 Min(F4 a, F4 b) { return a < b ? a : b; }
-inline float LaneMax(F4 a) { return std::max(std::max(a[0], a[1]), std::max(a[2], a[3])); }
-inline float LaneMin(F4 a) { return std::min(std::min(a[0], a[1]), std::min(a[2], a[3])); }
+using simd::AllSet;
+using simd::F4;
+using simd::FloorI4;
+using simd::I4;
+using simd::LaneBits;
+using simd::LaneMax;
+using simd::LaneMin;
+using simd::Max;
+using simd::Min;
+using simd::Select;
 constexpr F4 kLaneX = {0.0f, 1.0f, 2.0f, 3.0f};
 constexpr I4 kLaneBit = {1, 2, 4, 8};
-inline F4 Select(I4 mask, F4 v) { return reinterpret_cast<F4>(reinterpret_cast<I4>(v) & mask); }  // v where mask, else 0
 
 // Voxels are grouped in blocks of 4 x 4 x 4 that hold their voxels' data side by side:
 // a frame's points, in pixel order, need one hash lookup per run of neighbouring pixels,
@@ -296,38 +278,44 @@ using detail::PointRun;
 using detail::RunBuffer;
 using detail::RunMerger;
 
-// Appends every step-th of points [0, n) of the arrays (those kept, keep[i] != 0) to
-// `out` as runs: consecutive points in one voxel are summed, so the map is touched once
-// per run instead of once per point (neighbouring pixels mostly share a voxel). Continues
-// the run left open by the previous call. Branch-free in the run test (which goes either
-// way about half the time): each point is added to the open run or starts the next one,
-// and the run is stored every time.
-void AppendRuns(const float* x, const float* y, const float* z, const float* red, const float* green, const float* blue,
-                const std::uint8_t* keep, int n, int step, float inv, RunBuffer& out) {
-  PointRun* const base = out.data();
-  std::ptrdiff_t last = static_cast<std::ptrdiff_t>(out.size()) - 1;
-  // The open run; a cell no point reaches when there is none.
-  PointRun run = last >= 0 ? base[last] : PointRun{I4{kMaxCellIndex, 0, 0, 0}, F4{}, F4{}};
-  const F4 scale = {inv, inv, inv, 0.0f};
-  constexpr float kLimit = kMaxCellIndex - 1;
-  const F4 limit = {kLimit, kLimit, kLimit, kLimit};
-  const I4 no_sign = {0x7FFFFFFF, 0x7FFFFFFF, 0x7FFFFFFF, 0x7FFFFFFF};
-  for (int i = 0; i < n; i += step) {
-    if (!keep[i]) continue;
-    const F4 p = {x[i], y[i], z[i], 1.0f};
-    const F4 s = p * scale;
-    if (!AllSet(reinterpret_cast<F4>(reinterpret_cast<I4>(s) & no_sign) < limit)) continue;  // non-finite, off the grid
+// Appends points to a run list: consecutive points in one voxel are summed, so the map is
+// touched once per run instead of once per point (neighbouring pixels mostly share a
+// voxel). Continues the run left open in the list. Branch-free in the run test (which
+// goes either way about half the time): each point is added to the open run or starts
+// the next one, and the run is stored every time.
+class RunWriter {
+ public:
+  RunWriter(RunBuffer& out, float inv_voxel)
+      : out_(out), base_(out.data()), last_(static_cast<std::ptrdiff_t>(out.size()) - 1),
+        run_(last_ >= 0 ? base_[last_] : PointRun{I4{kMaxCellIndex, 0, 0, 0}, F4{}, F4{}}),  // no point is in that cell
+        scale_{inv_voxel, inv_voxel, inv_voxel, 0.0f} {}
+  ~RunWriter() { out_.Resize(static_cast<std::size_t>(last_ + 1)); }
+  RunWriter(const RunWriter&) = delete;
+  RunWriter& operator=(const RunWriter&) = delete;
+
+  // p = (x, y, z, 1), colour = (r, g, b, 0).
+  void Add(F4 p, F4 colour) {
+    constexpr float kLimit = kMaxCellIndex - 1;
+    const F4 s = p * scale_;
+    const I4 no_sign = {0x7FFFFFFF, 0x7FFFFFFF, 0x7FFFFFFF, 0x7FFFFFFF};
+    if (!AllSet(reinterpret_cast<F4>(reinterpret_cast<I4>(s) & no_sign) < kLimit)) return;  // non-finite, off the grid
     const I4 cell = FloorI4(s);
-    const bool same = AllSet(cell == run.cell);
-    last += !same;
-    const I4 keep_sum = I4{} - static_cast<std::int32_t>(same);  // all ones when the run goes on
-    run.cell = cell;
-    run.sum = Select(keep_sum, run.sum) + p;
-    run.rgb = Select(keep_sum, run.rgb) + F4{red[i], green[i], blue[i], 0.0f};
-    base[last] = run;
+    const bool same = AllSet(cell == run_.cell);
+    last_ += !same;
+    const I4 go_on = I4{} - static_cast<std::int32_t>(same);  // all ones when the run goes on
+    run_.cell = cell;
+    run_.sum = Select(go_on, run_.sum) + p;
+    run_.rgb = Select(go_on, run_.rgb) + colour;
+    base_[last_] = run_;
   }
-  out.Resize(static_cast<std::size_t>(last + 1));
-}
+
+ private:
+  RunBuffer& out_;
+  PointRun* const base_;
+  std::ptrdiff_t last_;
+  PointRun run_;
+  const F4 scale_;
+};
 
 // The half of the blocks a block belongs to (see InsertRuns): every 4 blocks alternate,
 // so headers sharing a cache line share the half.
@@ -439,21 +427,13 @@ void VoxelMap::Insert(const std::vector<Eigen::Vector3f>& points, const std::vec
   if (!colors.empty() && colors.size() != points.size()) throw InputError("map insert", "colour count differs from point count");
   std::vector<RunBuffer> runs(1);
   runs[0].Reset(points.size());
-  // Through the same kernel as frames, in chunks of structure-of-arrays.
-  constexpr int kChunk = 1024;
-  std::vector<float> soa(6 * kChunk);
-  std::vector<std::uint8_t> keep(kChunk, 1);
-  const float inv = static_cast<float>(1.0 / options_.voxel_size);
-  for (std::size_t c0 = 0; c0 < points.size(); c0 += kChunk) {
-    const int n = static_cast<int>(std::min<std::size_t>(kChunk, points.size() - c0));
-    float* a = soa.data();
-    for (int i = 0; i < n; ++i) {
-      const Eigen::Vector3f& p = points[c0 + i];
-      const Rgb c = colors.empty() ? Rgb{} : colors[c0 + i];
-      a[i] = p.x(), a[kChunk + i] = p.y(), a[2 * kChunk + i] = p.z();
-      a[3 * kChunk + i] = c.r, a[4 * kChunk + i] = c.g, a[5 * kChunk + i] = c.b;
+  {  // through the same kernel as frames
+    RunWriter writer(runs[0], static_cast<float>(1.0 / options_.voxel_size));
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      const Eigen::Vector3f& p = points[i];
+      const Rgb c = colors.empty() ? Rgb{} : colors[i];
+      writer.Add(F4{p.x(), p.y(), p.z(), 1.0f}, F4{static_cast<float>(c.r), static_cast<float>(c.g), static_cast<float>(c.b), 0.0f});
     }
-    AppendRuns(a, a + kChunk, a + 2 * kChunk, a + 3 * kChunk, a + 4 * kChunk, a + 5 * kChunk, keep.data(), n, 1, inv, runs[0]);
   }
   RunMerger merger;
   PrepareRuns(runs[0], merger);
@@ -861,7 +841,6 @@ void LocalGlobalMapOptions::Check() const {
 
 struct LocalGlobalMap::Scratch {
   std::vector<RunBuffer> local_runs, global_runs;  // per band of rows
-  std::vector<DepthBackprojector::Row> rows;         // per band: the row being made
   PooledDepth pooled;
 };
 
@@ -897,7 +876,6 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
   const int bands = (frame.rows() + kBandRows - 1) / kBandRows;
   scratch.local_runs.resize(bands);
   scratch.global_runs.resize(bands);
-  scratch.rows.resize(bands);
   const float inv_local = static_cast<float>(1.0 / options_.local.voxel_size);
   const float inv_global = static_cast<float>(1.0 / options_.global.voxel_size);
   ParallelFor(bands, 0, [&](int begin, int end) {
@@ -909,15 +887,17 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
       RunBuffer& global = scratch.global_runs[band];
       local.Reset(capacity);
       global.Reset(capacity);
-      DepthBackprojector::Row& row = scratch.rows[band];
-      for (int r = r0; r < r1; ++r) {
-        frame.RowToWorld(r, row);
-        const int n = frame.columns();
-        AppendRuns(row.x.data(), row.y.data(), row.z.data(), row.red.data(), row.green.data(), row.blue.data(),
-                   row.keep.data(), n, 1, inv_local, local);
-        if (r % gs == 0) {
-          AppendRuns(row.x.data(), row.y.data(), row.z.data(), row.red.data(), row.green.data(), row.blue.data(),
-                     row.keep.data(), n, gs, inv_global, global);
+      {
+        RunWriter to_local(local, inv_local), to_global(global, inv_global);
+        for (int r = r0; r < r1; ++r) {
+          if (r % gs != 0) {
+            frame.ForEachKept(r, [&](int, F4 p, F4 c) { to_local.Add(p, c); });
+          } else {
+            frame.ForEachKept(r, [&](int i, F4 p, F4 c) {
+              to_local.Add(p, c);
+              if (i % gs == 0) to_global.Add(p, c);
+            });
+          }
         }
       }
       local_.PrepareRuns(local, local_merger);
