@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <bit>
 #include <chrono>
 #include <cmath>
@@ -579,47 +580,57 @@ std::size_t VoxelMap::InsertPart(const std::vector<RunBuffer>& lists, int part) 
   return new_voxels;
 }
 
-void PoolDepth(const cv::Mat& depth, const cv::Mat& mask, int w, PooledDepth& out) {
+namespace {
+// Checks PoolDepth's inputs and sizes `out`.
+void StartPooling(const cv::Mat& depth, const cv::Mat& mask, int w, PooledDepth& out) {
   if (depth.type() != CV_32FC1) throw InputError("depth", "must be CV_32F metres");
   if (!mask.empty() && (mask.size() != depth.size() || mask.type() != CV_8UC1)) {
     throw InputError("mask", "must be 8-bit single channel with the depth map's size");
   }
   if (w < 1) throw OptionsError("depth pooling window must be >= 1");
   out.window = w;
-  const int pw = depth.cols / w, ph = depth.rows / w;
-  out.nearest.create(ph, pw, CV_32F);
+  out.nearest.create(depth.rows / w, depth.cols / w, CV_32F);
+}
+
+// Pooled rows [begin, end) of `out` (sized by StartPooling).
+void PoolRows(const cv::Mat& depth, const cv::Mat& mask, int begin, int end, PooledDepth& out) {
+  const int w = out.window, pw = out.nearest.cols;
   const int width = pw * w;
-  ParallelFor(ph, 0, [&](int begin, int end) {
-    // Per block row: the nearest valid sample of each column over the window's rows, then
-    // of each window of columns (unit-stride loops over rows, which the compiler vectorises).
-    std::vector<float> column(width);
-    float* col = column.data();
-    constexpr float kInf = std::numeric_limits<float>::infinity();
-    for (int by = begin; by < end; ++by) {
-      std::fill_n(col, width, kInf);
-      for (int y = by * w; y < (by + 1) * w; ++y) {
-        const float* d = depth.ptr<float>(y);
-        if (mask.empty()) {
-          for (int x = 0; x < width; ++x) {
-            const float z = (d[x] > 0) & (d[x] < kInf) ? d[x] : 0.0f;  // missing (0, NaN, inf) counts as 0
-            col[x] = std::min(col[x], z);
-          }
-        } else {
-          const std::uint8_t* m = mask.ptr<std::uint8_t>(y);
-          for (int x = 0; x < width; ++x) {
-            const float z = (d[x] > 0) & (d[x] < kInf) & (m[x] != 0) ? d[x] : 0.0f;  // and masked
-            col[x] = std::min(col[x], z);
-          }
+  // Per block row: the nearest valid sample of each column over the window's rows, then
+  // of each window of columns (unit-stride loops over rows, which the compiler vectorises).
+  std::vector<float> column(width);
+  float* col = column.data();
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  for (int by = begin; by < end; ++by) {
+    std::fill_n(col, width, kInf);
+    for (int y = by * w; y < (by + 1) * w; ++y) {
+      const float* d = depth.ptr<float>(y);
+      if (mask.empty()) {
+        for (int x = 0; x < width; ++x) {
+          const float z = (d[x] > 0) & (d[x] < kInf) ? d[x] : 0.0f;  // missing (0, NaN, inf) counts as 0
+          col[x] = std::min(col[x], z);
+        }
+      } else {
+        const std::uint8_t* m = mask.ptr<std::uint8_t>(y);
+        for (int x = 0; x < width; ++x) {
+          const float z = (d[x] > 0) & (d[x] < kInf) & (m[x] != 0) ? d[x] : 0.0f;  // and masked
+          col[x] = std::min(col[x], z);
         }
       }
-      float* o = out.nearest.ptr<float>(by);
-      for (int bx = 0; bx < pw; ++bx) {
-        float lo = col[bx * w];
-        for (int k = 1; k < w; ++k) lo = std::min(lo, col[bx * w + k]);
-        o[bx] = lo;
-      }
     }
-  }, 8);
+    float* o = out.nearest.ptr<float>(by);
+    for (int bx = 0; bx < pw; ++bx) {
+      float lo = col[bx * w];
+      for (int k = 1; k < w; ++k) lo = std::min(lo, col[bx * w + k]);
+      o[bx] = lo;
+    }
+  }
+}
+}  // namespace
+
+void PoolDepth(const cv::Mat& depth, const cv::Mat& mask, int w, PooledDepth& out) {
+  StartPooling(depth, mask, w, out);
+  ParallelFor(out.nearest.rows, 0, [&](int begin, int end) { PoolRows(depth, mask, begin, end, out); }, 8);
 }
 
 std::size_t VoxelMap::CarveFreeSpace(const cv::Mat& depth, const PinholeCamera& camera,
@@ -629,175 +640,212 @@ std::size_t VoxelMap::CarveFreeSpace(const cv::Mat& depth, const PinholeCamera& 
   return CarveFreeSpace(pooled, camera, world_from_camera, after_insert);
 }
 
-std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCamera& camera,
-                                     const Eigen::Isometry3d& world_from_camera, bool after_insert) {
-  // The test uses the depth pooled into blocks keeping the *nearest* sample (0 when any
-  // sample is missing or masked): a voxel is seen free only when every ray near its
-  // pixel passes well behind it. Per-pixel tests removed voxels at depth edges (a
-  // foreground border seen past by the neighbouring background pixel) only to re-add
-  // them next frame; the blocks also sample the rays sparsely.
-  Impl& im = *impl_;
-  const int w = pooled.window;
-  const int pw = pooled.nearest.cols, ph = pooled.nearest.rows;
-  if (pw == 0 || ph == 0) return 0;
-  const Eigen::Isometry3f cam_from_world = world_from_camera.inverse().cast<float>();
-  const Eigen::Matrix3f R = cam_from_world.linear();
-  const Eigen::Vector3f t = cam_from_world.translation();
-  const float fx = static_cast<float>(camera.fx / w), fy = static_cast<float>(camera.fy / w);
-  // Pixel centres at integer coordinates: pixel u lies in block floor((u + 0.5) / w).
-  const float cx = static_cast<float>((camera.cx + 0.5) / w), cy = static_cast<float>((camera.cy + 0.5) / w);
-  const float margin = static_cast<float>(options_.free_margin);
-  const float sigmas = static_cast<float>(options_.noise_sigmas);
-  const int max_count = options_.max_count, min_misses = options_.min_misses;
-  const float miss_ratio = static_cast<float>(options_.miss_ratio);
-  // Blocks wholly outside the view frustum are skipped without touching their voxels
-  // (most of a room map lies outside any one view). Side planes through the camera
-  // centre, inward unit normals: u >= 0, u < pw, v >= 0, v < ph.
-  const float W = static_cast<float>(pw), H = static_cast<float>(ph);
-  const std::array<Eigen::Vector3f, 4> planes = {Eigen::Vector3f(fx, 0, cx).normalized(), Eigen::Vector3f(-fx, 0, W - cx).normalized(),
-                                                 Eigen::Vector3f(0, fy, cy).normalized(), Eigen::Vector3f(0, -fy, H - cy).normalized()};
-  const float vs = static_cast<float>(options_.voxel_size);
-  const float block_radius = vs * kBlockEdge * 0.8661f;  // half the block's diagonal, rounded up
-  const int nb = static_cast<int>(im.blocks.size());
-  std::vector<std::uint64_t> remove(nb, 0);  // per block: voxels to remove
+// The free-space test of one frame against one map, in pieces, so that several maps can
+// share one parallel loop: Test(begin, end) for disjoint ranges of blocks (side by side),
+// then Finish() removes the voxels found free.
+//
+// The test uses the depth pooled into blocks keeping the *nearest* sample (0 when any
+// sample is missing or masked): a voxel is seen free only when every ray near its pixel
+// passes well behind it. Per-pixel tests removed voxels at depth edges (a foreground
+// border seen past by the neighbouring background pixel) only to re-add them next frame;
+// the blocks also sample the rays sparsely.
+class VoxelMap::FreeSpaceTest {
+ public:
+  FreeSpaceTest(VoxelMap& map, const PooledDepth& pooled, const PinholeCamera& camera,
+                const Eigen::Isometry3d& world_from_camera, bool after_insert)
+      : im_(*map.impl_), pooled_(pooled), after_insert_(after_insert) {
+    const VoxelMapOptions& o = map.options_;
+    const int w = pooled.window;
+    pw_ = pooled.nearest.cols, ph_ = pooled.nearest.rows;
+    blocks_ = pw_ == 0 || ph_ == 0 ? 0 : static_cast<int>(im_.blocks.size());
+    const Eigen::Isometry3f cam_from_world = world_from_camera.inverse().cast<float>();
+    R_ = cam_from_world.linear();
+    t_ = cam_from_world.translation();
+    fx_ = static_cast<float>(camera.fx / w), fy_ = static_cast<float>(camera.fy / w);
+    // Pixel centres at integer coordinates: pixel u lies in block floor((u + 0.5) / w).
+    cx_ = static_cast<float>((camera.cx + 0.5) / w), cy_ = static_cast<float>((camera.cy + 0.5) / w);
+    margin_ = static_cast<float>(o.free_margin);
+    sigmas_ = static_cast<float>(o.noise_sigmas);
+    max_count_ = o.max_count, min_misses_ = o.min_misses;
+    miss_ratio_ = static_cast<float>(o.miss_ratio);
+    // Blocks wholly outside the view frustum are skipped without touching their voxels
+    // (most of a room map lies outside any one view). Side planes through the camera
+    // centre, inward unit normals: u >= 0, u < pw, v >= 0, v < ph.
+    W_ = static_cast<float>(pw_), H_ = static_cast<float>(ph_);
+    planes_ = {Eigen::Vector3f(fx_, 0, cx_).normalized(), Eigen::Vector3f(-fx_, 0, W_ - cx_).normalized(),
+               Eigen::Vector3f(0, fy_, cy_).normalized(), Eigen::Vector3f(0, -fy_, H_ - cy_).normalized()};
+    vs_ = static_cast<float>(o.voxel_size);
+    block_radius_ = vs_ * kBlockEdge * 0.8661f;  // half the block's diagonal, rounded up
+    remove_.assign(blocks_, 0);
+    last_insert_ = im_.frame;
+  }
+  int blocks() const { return blocks_; }
+  void Test(int begin, int end);
+  std::size_t Finish() {
+    std::size_t removed = 0;
+    for (int bi = 0; bi < blocks_; ++bi) {
+      for (std::uint64_t m = remove_[bi]; m != 0; m &= m - 1) {
+        im_.RemoveVoxel(static_cast<std::uint32_t>(bi), std::countr_zero(m));
+        ++removed;
+      }
+    }
+    return removed;
+  }
+
+ private:
   // The voxels of a block to test: all, or those the last insert did not hit.
-  const std::uint32_t last_insert = im.frame;
-  auto candidates = [&](const BlockHeader& b) {
-    return after_insert && b.frame == last_insert ? b.used & ~b.hit_now : b.used;
-  };
-  // Is any candidate voxel of the block possibly seen through? (Else the block is skipped
-  // without touching its voxels.)
-  auto may_be_seen_through = [&](const BlockHeader& b) {
-    const std::uint64_t test = candidates(b);
-    if (test == 0) return false;
-    // Voxel centroids lie inside their voxels, so inside the block's bounding sphere.
-    const Eigen::Vector3f centre = R * ((b.origin.cast<float>() + Eigen::Vector3f::Constant(kBlockEdge * 0.5f)) * vs) + t;
-    if (centre.z() < -block_radius) return false;
-    bool outside = false;
-    for (const auto& n : planes) outside |= n.dot(centre) < -block_radius;
-    if (outside) return false;
-    // No voxel of the block can be seen through when no depth in the footprint of its
-    // used cells lies beyond their nearest point by the margin: true of every block on
-    // the observed surface, which is most of a static map. (Centroids lie in their
-    // cells; the box of the used cells projects inside its corners' bounding rectangle.)
-    const CellBox box = UsedCellBox(test);
-    const Eigen::Vector3f c0 = R * ((b.origin + box.lo).cast<float>() * vs) + t;
-    const Eigen::Vector3f ex = R.col(0) * (vs * static_cast<float>(box.hi.x() - box.lo.x())),
-                          ey = R.col(1) * (vs * static_cast<float>(box.hi.y() - box.lo.y())),
-                          ez = R.col(2) * (vs * static_cast<float>(box.hi.z() - box.lo.z()));
-    // The box's eight corners, four per vector: c0 + (0|ex) + (0|ey), then those + ez.
-    constexpr F4 kHasX = {0, 1, 0, 1}, kHasY = {0, 0, 1, 1};
-    const F4 qx = c0.x() + ex.x() * kHasX + ey.x() * kHasY, qy = c0.y() + ex.y() * kHasX + ey.y() * kHasY,
-             qz = c0.z() + ex.z() * kHasX + ey.z() * kHasY;
-    const F4 qx2 = qx + ez.x(), qy2 = qy + ez.y(), qz2 = qz + ez.z();
-    const F4 iz = 1.0f / qz, iz2 = 1.0f / qz2;
-    const F4 ua = qx * iz, ub = qx2 * iz2, va = qy * iz, vb = qy2 * iz2;
-    const float zmin = LaneMin(Min(qz, qz2));
-    const float umin = LaneMin(Min(ua, ub)), umax = LaneMax(Max(ua, ub));
-    const float vmin = LaneMin(Min(va, vb)), vmax = LaneMax(Max(va, vb));
-    if (zmin > 0.05f) {
-      const int u0 = std::max(0, static_cast<int>(std::floor(fx * umin + cx)));
-      const int u1 = std::min(pw - 1, static_cast<int>(std::floor(fx * umax + cx)));
-      const int v0 = std::max(0, static_cast<int>(std::floor(fy * vmin + cy)));
-      const int v1 = std::min(ph - 1, static_cast<int>(std::floor(fy * vmax + cy)));
-      if (u0 > u1 || v0 > v1) return false;  // outside the image
-      if ((u1 - u0 + 1) * (v1 - v0 + 1) <= 64) {
-        float far = 0;
-        for (int v = v0; v <= v1; ++v) {
-          const float* row = pooled.nearest.ptr<float>(v);
-          for (int u = u0; u <= u1; ++u) far = std::max(far, row[u]);
-        }
-        if (far <= zmin + margin) return false;
+  std::uint64_t Candidates(const BlockHeader& b) const {
+    return after_insert_ && b.frame == last_insert_ ? b.used & ~b.hit_now : b.used;
+  }
+  bool MayBeSeenThrough(const BlockHeader& b) const;
+
+  Impl& im_;
+  const PooledDepth& pooled_;
+  bool after_insert_;
+  int pw_, ph_, blocks_;
+  Eigen::Matrix3f R_;
+  Eigen::Vector3f t_;
+  float fx_, fy_, cx_, cy_, margin_, sigmas_, miss_ratio_, W_, H_, vs_, block_radius_;
+  int max_count_, min_misses_;
+  std::array<Eigen::Vector3f, 4> planes_;
+  std::vector<std::uint64_t> remove_;  // per block: voxels to remove (each block's word written by one thread)
+  std::uint32_t last_insert_;
+};
+
+// Is any candidate voxel of the block possibly seen through? (Else the block is skipped
+// without touching its voxels.)
+bool VoxelMap::FreeSpaceTest::MayBeSeenThrough(const BlockHeader& b) const {
+  const std::uint64_t test = Candidates(b);
+  if (test == 0) return false;
+  const Eigen::Matrix3f& R = R_;
+  const float vs = vs_;
+  // Voxel centroids lie inside their voxels, so inside the block's bounding sphere.
+  const Eigen::Vector3f centre = R * ((b.origin.cast<float>() + Eigen::Vector3f::Constant(kBlockEdge * 0.5f)) * vs) + t_;
+  if (centre.z() < -block_radius_) return false;
+  bool outside = false;
+  for (const auto& n : planes_) outside |= n.dot(centre) < -block_radius_;
+  if (outside) return false;
+  // No voxel of the block can be seen through when no depth in the footprint of its
+  // used cells lies beyond their nearest point by the margin: true of every block on
+  // the observed surface, which is most of a static map. (Centroids lie in their
+  // cells; the box of the used cells projects inside its corners' bounding rectangle.)
+  const CellBox box = UsedCellBox(test);
+  const Eigen::Vector3f c0 = R * ((b.origin + box.lo).cast<float>() * vs) + t_;
+  const Eigen::Vector3f ex = R.col(0) * (vs * static_cast<float>(box.hi.x() - box.lo.x())),
+                        ey = R.col(1) * (vs * static_cast<float>(box.hi.y() - box.lo.y())),
+                        ez = R.col(2) * (vs * static_cast<float>(box.hi.z() - box.lo.z()));
+  // The box's eight corners, four per vector: c0 + (0|ex) + (0|ey), then those + ez.
+  constexpr F4 kHasX = {0, 1, 0, 1}, kHasY = {0, 0, 1, 1};
+  const F4 qx = c0.x() + ex.x() * kHasX + ey.x() * kHasY, qy = c0.y() + ex.y() * kHasX + ey.y() * kHasY,
+           qz = c0.z() + ex.z() * kHasX + ey.z() * kHasY;
+  const F4 qx2 = qx + ez.x(), qy2 = qy + ez.y(), qz2 = qz + ez.z();
+  const F4 iz = 1.0f / qz, iz2 = 1.0f / qz2;
+  const F4 ua = qx * iz, ub = qx2 * iz2, va = qy * iz, vb = qy2 * iz2;
+  const float zmin = LaneMin(Min(qz, qz2));
+  const float umin = LaneMin(Min(ua, ub)), umax = LaneMax(Max(ua, ub));
+  const float vmin = LaneMin(Min(va, vb)), vmax = LaneMax(Max(va, vb));
+  if (zmin > 0.05f) {
+    const int u0 = std::max(0, static_cast<int>(std::floor(fx_ * umin + cx_)));
+    const int u1 = std::min(pw_ - 1, static_cast<int>(std::floor(fx_ * umax + cx_)));
+    const int v0 = std::max(0, static_cast<int>(std::floor(fy_ * vmin + cy_)));
+    const int v1 = std::min(ph_ - 1, static_cast<int>(std::floor(fy_ * vmax + cy_)));
+    if (u0 > u1 || v0 > v1) return false;  // outside the image
+    if ((u1 - u0 + 1) * (v1 - v0 + 1) <= 64) {
+      float far = 0;
+      for (int v = v0; v <= v1; ++v) {
+        const float* row = pooled_.nearest.ptr<float>(v);
+        for (int u = u0; u <= u1; ++u) far = std::max(far, row[u]);
       }
-    }
-    return true;
-  };
-  ParallelFor(nb, 0, [&](int begin, int end) {
-    // In sub-chunks: first the blocks to test are listed, then their voxels are tested
-    // with the voxels of a few blocks ahead prefetched (their loads were the cost: a
-    // frame's test visits ~10^5 voxels spread over the map).
-    constexpr int kSub = 256;
-    int tested[kSub];
-    // Local copies for the voxel loop: its byte stores could alias anything reached through
-    // a reference, which would then be reloaded for every voxel.
-    const Eigen::Matrix3f Rv = R * vs;  // camera-frame offsets of one voxel edge along x, y, z
-    const Eigen::Vector3f tc = t;
-    const float fxc = fx, fyc = fy, cxc = cx, cyc = cy, Wc = W, Hc = H, margin_c = margin, sigmas_c = sigmas;
-    const float ratio = miss_ratio;
-    const int cap = max_count, min_m = min_misses;
-    const float* const depth = pooled.nearest.ptr<float>(0);
-    const std::size_t depth_step = pooled.nearest.step1();
-    const BlockStore::View blocks = im.blocks.view();
-    std::uint64_t* const removal = remove.data();
-    for (int s0 = begin; s0 < end; s0 += kSub) {
-      int count = 0;
-      for (int bi = s0; bi < std::min(end, s0 + kSub); ++bi) {
-        if (may_be_seen_through(im.blocks.header(bi))) tested[count++] = bi;
-      }
-      auto prefetch = [&](int k) {  // the cache lines (4 voxels each) holding used voxels
-        if (k >= count) return;
-        const Voxel* voxel = im.blocks.voxels(tested[k]);
-        const std::uint64_t used = candidates(im.blocks.header(tested[k]));
-        for (int line = 0; line < kBlockVoxels / 4; ++line) {
-          if ((used >> (4 * line)) & 0xF) __builtin_prefetch(voxel + 4 * line);
-        }
-      };
-      constexpr int kAhead = 3;  // blocks
-      for (int k = 0; k < kAhead; ++k) prefetch(k);
-      for (int k = 0; k < count; ++k) {
-        prefetch(k + kAhead);
-        const int bi = tested[k];
-        Voxel* const voxel = blocks.voxels(bi);
-        const BlockHeader& header = blocks.header(bi);
-        const Eigen::Vector3f p0 = Rv * header.origin.cast<float>() + tc;
-        const std::uint64_t test = candidates(header);
-        // Four voxels at a time: the four of a cache line (x = 0..3 in the block).
-        for (int line = 0; line < kBlockVoxels / 4; ++line) {
-          const int bits = static_cast<int>((test >> (4 * line)) & 0xF);
-          if (bits == 0) continue;
-          const Voxel* q = voxel + 4 * line;
-          auto mean = [q](int axis) {
-            return F4{static_cast<float>(q[0].mean[axis]), static_cast<float>(q[1].mean[axis]),
-                      static_cast<float>(q[2].mean[axis]), static_cast<float>(q[3].mean[axis])};
-          };
-          // The centroids, from the block's corner, in the camera frame.
-          const F4 lx = kLaneX + mean(0) * (1.0f / Voxel::kUnit);
-          const F4 ly = static_cast<float>(line & kBlockMask) + mean(1) * (1.0f / Voxel::kUnit);
-          const F4 lz = static_cast<float>(line >> kBlockShift) + mean(2) * (1.0f / Voxel::kUnit);
-          const F4 px = p0.x() + Rv(0, 0) * lx + Rv(0, 1) * ly + Rv(0, 2) * lz;
-          const F4 py = p0.y() + Rv(1, 0) * lx + Rv(1, 1) * ly + Rv(1, 2) * lz;
-          const F4 pz = p0.z() + Rv(2, 0) * lx + Rv(2, 1) * ly + Rv(2, 2) * lz;
-          const F4 inv_z = 1.0f / pz;
-          const F4 fu = fxc * px * inv_z + cxc, fv = fyc * py * inv_z + cyc;
-          const I4 inside = (pz > 0) & (fu >= 0) & (fv >= 0) & (fu < Wc) & (fv < Hc) & ((kLaneBit & bits) != 0);
-          if (LaneBits(inside) == 0) continue;
-          const I4 at = (__builtin_convertvector(fv, I4) * static_cast<std::int32_t>(depth_step) + __builtin_convertvector(fu, I4)) & inside;
-          const F4 d = {depth[at[0]], depth[at[1]], depth[at[2]], depth[at[3]]};  // (lanes outside read pixel 0)
-          const F4 zq = pz - 0.4f;
-          const F4 sigma = 0.0012f + 0.0019f * zq * zq;
-          const F4 tolerance = Max(F4{} + margin_c, sigmas_c * sigma);
-          // The camera sees past these voxels (where it has depth): free now.
-          const int free = LaneBits(inside & (d > 0) & (d > pz + tolerance));
-          for (int f = free; f != 0; f &= f - 1) {
-            const int lane = std::countr_zero(static_cast<unsigned>(f));
-            const int slot = 4 * line + lane;
-            Voxel& c = voxel[slot];
-            const int misses = c.misses + (c.misses < cap);  // (max_count <= 255)
-            c.misses = static_cast<std::uint8_t>(misses);
-            if (misses >= min_m && misses > ratio * c.hits) removal[bi] |= 1ull << slot;
-          }
-        }
-      }
-    }
-  }, 512);
-  std::size_t removed = 0;
-  for (int bi = 0; bi < nb; ++bi) {
-    for (std::uint64_t m = remove[bi]; m != 0; m &= m - 1) {
-      im.RemoveVoxel(static_cast<std::uint32_t>(bi), std::countr_zero(m));
-      ++removed;
+      if (far <= zmin + margin_) return false;
     }
   }
-  return removed;
+  return true;
+}
+
+void VoxelMap::FreeSpaceTest::Test(int begin, int end) {
+  // In sub-chunks: first the blocks to test are listed, then their voxels are tested
+  // with the voxels of a few blocks ahead prefetched (their loads were the cost: a
+  // frame's test visits ~10^5 voxels spread over the map).
+  constexpr int kSub = 256;
+  int tested[kSub];
+  // Local copies for the voxel loop: its byte stores could alias the members, which
+  // would then be reloaded for every voxel.
+  const Eigen::Matrix3f Rv = R_ * vs_;  // camera-frame offsets of one voxel edge along x, y, z
+  const Eigen::Vector3f tc = t_;
+  const float fxc = fx_, fyc = fy_, cxc = cx_, cyc = cy_, Wc = W_, Hc = H_, margin_c = margin_, sigmas_c = sigmas_;
+  const float ratio = miss_ratio_;
+  const int cap = max_count_, min_m = min_misses_;
+  const float* const depth = pooled_.nearest.ptr<float>(0);
+  const std::size_t depth_step = pooled_.nearest.step1();
+  const BlockStore::View blocks = im_.blocks.view();
+  std::uint64_t* const removal = remove_.data();
+  for (int s0 = begin; s0 < end; s0 += kSub) {
+    int count = 0;
+    for (int bi = s0; bi < std::min(end, s0 + kSub); ++bi) {
+      if (MayBeSeenThrough(blocks.header(bi))) tested[count++] = bi;
+    }
+    auto prefetch = [&](int k) {  // the cache lines (4 voxels each) holding used voxels
+      if (k >= count) return;
+      const Voxel* voxel = blocks.voxels(tested[k]);
+      const std::uint64_t used = Candidates(blocks.header(tested[k]));
+      for (int line = 0; line < kBlockVoxels / 4; ++line) {
+        if ((used >> (4 * line)) & 0xF) __builtin_prefetch(voxel + 4 * line);
+      }
+    };
+    constexpr int kAhead = 3;  // blocks
+    for (int k = 0; k < kAhead; ++k) prefetch(k);
+    for (int k = 0; k < count; ++k) {
+      prefetch(k + kAhead);
+      const int bi = tested[k];
+      Voxel* const voxel = blocks.voxels(bi);
+      const BlockHeader& header = blocks.header(bi);
+      const Eigen::Vector3f p0 = Rv * header.origin.cast<float>() + tc;
+      const std::uint64_t test = Candidates(header);
+      // Four voxels at a time: the four of a cache line (x = 0..3 in the block).
+      for (int line = 0; line < kBlockVoxels / 4; ++line) {
+        const int bits = static_cast<int>((test >> (4 * line)) & 0xF);
+        if (bits == 0) continue;
+        const Voxel* q = voxel + 4 * line;
+        auto mean = [q](int axis) {
+          return F4{static_cast<float>(q[0].mean[axis]), static_cast<float>(q[1].mean[axis]),
+                    static_cast<float>(q[2].mean[axis]), static_cast<float>(q[3].mean[axis])};
+        };
+        // The centroids, from the block's corner, in the camera frame.
+        const F4 lx = kLaneX + mean(0) * (1.0f / Voxel::kUnit);
+        const F4 ly = static_cast<float>(line & kBlockMask) + mean(1) * (1.0f / Voxel::kUnit);
+        const F4 lz = static_cast<float>(line >> kBlockShift) + mean(2) * (1.0f / Voxel::kUnit);
+        const F4 px = p0.x() + Rv(0, 0) * lx + Rv(0, 1) * ly + Rv(0, 2) * lz;
+        const F4 py = p0.y() + Rv(1, 0) * lx + Rv(1, 1) * ly + Rv(1, 2) * lz;
+        const F4 pz = p0.z() + Rv(2, 0) * lx + Rv(2, 1) * ly + Rv(2, 2) * lz;
+        const F4 inv_z = 1.0f / pz;
+        const F4 fu = fxc * px * inv_z + cxc, fv = fyc * py * inv_z + cyc;
+        const I4 inside = (pz > 0) & (fu >= 0) & (fv >= 0) & (fu < Wc) & (fv < Hc) & ((kLaneBit & bits) != 0);
+        if (LaneBits(inside) == 0) continue;
+        const I4 at = (__builtin_convertvector(fv, I4) * static_cast<std::int32_t>(depth_step) + __builtin_convertvector(fu, I4)) & inside;
+        const F4 d = {depth[at[0]], depth[at[1]], depth[at[2]], depth[at[3]]};  // (lanes outside read pixel 0)
+        const F4 zq = pz - 0.4f;
+        const F4 sigma = 0.0012f + 0.0019f * zq * zq;
+        const F4 tolerance = Max(F4{} + margin_c, sigmas_c * sigma);
+        // The camera sees past these voxels (where it has depth): free now.
+        const int free = LaneBits(inside & (d > 0) & (d > pz + tolerance));
+        for (int f = free; f != 0; f &= f - 1) {
+          const int lane = std::countr_zero(static_cast<unsigned>(f));
+          const int slot = 4 * line + lane;
+          Voxel& c = voxel[slot];
+          const int misses = c.misses + (c.misses < cap);  // (max_count <= 255)
+          c.misses = static_cast<std::uint8_t>(misses);
+          if (misses >= min_m && misses > ratio * c.hits) removal[bi] |= 1ull << slot;
+        }
+      }
+    }
+  }
+}
+
+std::size_t VoxelMap::CarveFreeSpace(const PooledDepth& pooled, const PinholeCamera& camera,
+                                     const Eigen::Isometry3d& world_from_camera, bool after_insert) {
+  FreeSpaceTest test(*this, pooled, camera, world_from_camera, after_insert);
+  ParallelFor(test.blocks(), 0, [&](int begin, int end) { test.Test(begin, end); }, 512);
+  return test.Finish();
 }
 
 std::size_t VoxelMap::KeepWithin(const Eigen::Vector3f& centre, double radius) {
@@ -841,7 +889,7 @@ void LocalGlobalMapOptions::Check() const {
 
 struct LocalGlobalMap::Scratch {
   std::vector<RunBuffer> local_runs, global_runs;  // per band of rows
-  PooledDepth pooled;
+  PooledDepth pooled, pooled_global;  // the global one only when its window differs
 };
 
 LocalGlobalMap::LocalGlobalMap(const LocalGlobalMapOptions& options)
@@ -861,6 +909,14 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
     into += std::chrono::duration<double>(t1 - t0).count();
     t0 = t1;
   };
+  // A lap of a loop over both maps, shared between them by their thread time.
+  auto SplitLap = [&t0](double local_time, double global_time, double& local_into, double& global_into) {
+    const auto t1 = Clock::now();
+    const double loop = std::chrono::duration<double>(t1 - t0).count(), all = local_time + global_time;
+    local_into += all > 0 ? loop * local_time / all : loop;
+    global_into += all > 0 ? loop * global_time / all : 0;
+    t0 = t1;
+  };
   MapTimings& sec = stats_.seconds;
   BackprojectOptions bp;
   bp.min_depth = options_.min_depth;
@@ -878,6 +934,11 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
   scratch.global_runs.resize(bands);
   const float inv_local = static_cast<float>(1.0 / options_.local.voxel_size);
   const float inv_global = static_cast<float>(1.0 / options_.global.voxel_size);
+  // The bands also pool the depth for the free-space test (their rows are in cache).
+  const bool carve = options_.carve_free_space && stats_.frames > 0;
+  if (carve) StartPooling(frame.depth(), mask, options_.local.free_window, scratch.pooled);
+  const int pool_window = options_.local.free_window, pooled_rows = scratch.pooled.nearest.rows;
+  const int stride = options_.stride;
   ParallelFor(bands, 0, [&](int begin, int end) {
     RunMerger local_merger, global_merger;  // per map: they cache its block ids
     for (int band = begin; band < end; ++band) {
@@ -902,6 +963,12 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
       }
       local_.PrepareRuns(local, local_merger);
       global_.PrepareRuns(global, global_merger);
+      if (carve) {  // the pooled rows that start in the band's image rows
+        auto first_pooled = [&](int sampled_row) { return (sampled_row * stride + pool_window - 1) / pool_window; };
+        const int p0 = std::min(first_pooled(r0), pooled_rows);
+        const int p1 = band == bands - 1 ? pooled_rows : std::min(first_pooled(r1), pooled_rows);
+        PoolRows(frame.depth(), mask, p0, p1, scratch.pooled);
+      }
     }
   });
   lap(sec.backproject);
@@ -920,24 +987,31 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
   });
   local_.impl_->voxels += added[0] + added[1];
   global_.impl_->voxels += added[2] + added[3];
-  // The loop's time, shared between the maps by their parts' thread time.
-  const double local_share = part_seconds[0] + part_seconds[1], all = local_share + part_seconds[2] + part_seconds[3];
-  const auto t1 = Clock::now();
-  const double loop = std::chrono::duration<double>(t1 - t0).count();
-  sec.insert_local += all > 0 ? loop * local_share / all : loop;
-  sec.insert_global += all > 0 ? loop * (all - local_share) / all : 0;
-  t0 = t1;
+  SplitLap(part_seconds[0] + part_seconds[1], part_seconds[2] + part_seconds[3], sec.insert_local, sec.insert_global);
   // Then free space, testing only voxels this frame did not hit: the frame does not see
-  // through what it sees, and what it sees is most of what is in view.
-  if (options_.carve_free_space && stats_.frames > 0) {
-    PoolDepth(frame.depth(), mask, options_.local.free_window, scratch.pooled);
-    stats_.removed_free += local_.CarveFreeSpace(scratch.pooled, camera, world_from_camera, true);
-    lap(sec.carve_local);
+  // through what it sees, and what it sees is most of what is in view. Both maps in one
+  // parallel loop over their blocks.
+  if (carve) {
+    const PooledDepth* global_pooled = &scratch.pooled;
     if (options_.global.free_window != options_.local.free_window) {
-      PoolDepth(frame.depth(), mask, options_.global.free_window, scratch.pooled);
+      PoolDepth(frame.depth(), mask, options_.global.free_window, scratch.pooled_global);
+      global_pooled = &scratch.pooled_global;
     }
-    stats_.removed_free += global_.CarveFreeSpace(scratch.pooled, camera, world_from_camera, true);
-    lap(sec.carve_global);
+    VoxelMap::FreeSpaceTest local_test(local_, scratch.pooled, camera, world_from_camera, true);
+    VoxelMap::FreeSpaceTest global_test(global_, *global_pooled, camera, world_from_camera, true);
+    const int nl = local_test.blocks(), ng = global_test.blocks();
+    std::atomic<std::int64_t> nanoseconds[2] = {0, 0};  // thread time per map
+    auto timed = [&](int which, auto&& fn) {
+      const auto start = Clock::now();
+      fn();
+      nanoseconds[which] += std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count();
+    };
+    ParallelFor(nl + ng, 0, [&](int begin, int end) {
+      if (begin < nl) timed(0, [&] { local_test.Test(begin, std::min(end, nl)); });
+      if (end > nl) timed(1, [&] { global_test.Test(std::max(begin, nl) - nl, end - nl); });
+    }, 512);
+    stats_.removed_free += local_test.Finish() + global_test.Finish();
+    SplitLap(static_cast<double>(nanoseconds[0]), static_cast<double>(nanoseconds[1]), sec.carve_local, sec.carve_global);
   }
   ++stats_.frames;
   const Eigen::Isometry3d delta = keyframe_.inverse() * world_from_camera;

@@ -100,6 +100,8 @@ class VoxelMap {
   void BeginInsert(std::vector<detail::RunBuffer>& lists);
   std::size_t InsertPart(const std::vector<detail::RunBuffer>& lists, int part);
 
+  class FreeSpaceTest;  // CarveFreeSpace in pieces, for several maps in one parallel loop
+
   struct Impl;
   VoxelMapOptions options_;
   std::unique_ptr<Impl> impl_;
@@ -122,7 +124,7 @@ struct LocalGlobalMapOptions {
 
 // Seconds spent per stage of AddFrame, summed over frames.
 struct MapTimings {
-  double backproject = 0;   // depth -> world points, summed per voxel over runs of pixels
+  double backproject = 0;   // depth -> world points, summed per voxel (and the depth pooled for the free-space test)
   double carve_local = 0, carve_global = 0;    // free-space tests
   double insert_local = 0, insert_global = 0;  // the maps' updates from the frame's points
   double keyframe = 0;      // local-map cropping at new keyframes
