@@ -4,7 +4,9 @@
 // Units: depth has the unit of the baseline (metres when the calibration's T is in
 // metres). Pixel (u, v) is the pixel centre at integer coordinates (OpenCV convention).
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cstdint>
+#include <limits>
 #include <opencv2/core.hpp>
 #include <vector>
 
@@ -85,10 +87,13 @@ void DepthBackprojector::ForEachKept(int r, Fn&& fn) const {
   const Eigen::Vector3f rs = R_.col(0) * (static_cast<float>(step) * inv_fx_);
   const F4 ray0 = {r0.x(), r0.y(), r0.z(), 0.0f}, ray_step = {rs.x(), rs.y(), rs.z(), 0.0f};
   const F4 origin = {t_.x(), t_.y(), t_.z(), 1.0f};
-  const float zmin = zmin_, zmax = zmax_;
+  // Kept depths: z in [zlo, zmax] with zlo > 0 (two comparisons, false for NaN).
+  const float zlo = std::max(zmin_, std::numeric_limits<float>::denorm_min()), zmax = zmax_;
+  // The last pixel of a row is read byte by byte (a 4-byte read could pass the image's end).
+  const int whole_reads = channels == 4 ? n : n - 1;
   for (int i = 0; i < n; ++i) {
     const float z = z_row[i * step];
-    if (!((z >= zmin) & (z <= zmax) & (z > 0))) continue;  // (also rejects NaN)
+    if (!((z >= zlo) & (z <= zmax))) continue;
     if (m_row && !m_row[i * step]) continue;
     const F4 p = (ray0 + static_cast<float>(i) * ray_step) * z + origin;
     F4 c = {0.0f, 0.0f, 0.0f, 0.0f};
@@ -97,7 +102,8 @@ void DepthBackprojector::ForEachKept(int r, Fn&& fn) const {
       c = F4{g, g, g, 0.0f};
     } else if (channels > 1) {  // BGR or BGRA
       const std::uint8_t* px = c_row + static_cast<std::ptrdiff_t>(i) * step * channels;
-      c = F4{static_cast<float>(px[2]), static_cast<float>(px[1]), static_cast<float>(px[0]), 0.0f};
+      c = i < whole_reads ? simd::BgrxToRgb0(px)
+                          : F4{static_cast<float>(px[2]), static_cast<float>(px[1]), static_cast<float>(px[0]), 0.0f};
     }
     fn(i, p, c);
   }

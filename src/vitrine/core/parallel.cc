@@ -90,7 +90,7 @@ void ParallelFor(int n, int threads, const std::function<void(int, int)>& fn, in
     std::exception_ptr error;
   };
   auto state = std::make_shared<State>();
-  state->chunks = std::min(n, threads * 4);
+  state->chunks = std::min(n, threads * 8);
   state->n = n;
   state->fn = &fn;
   auto work = [](State& s) {
