@@ -203,7 +203,7 @@ class BlockCache {
 
 namespace detail {
 struct PointRun {
-  I4 cell;  // voxel coordinates; lane 3 is 0
+  I4 cell;  // voxel coordinates; lane 3 is 0, after PrepareRuns the voxel's slot in its block
   F4 sum;   // sum of the points; lane 3: their number
   F4 rgb;   // sum of their colours; lane 3 is 0
 };
@@ -483,6 +483,7 @@ void VoxelMap::PrepareRuns(RunBuffer& runs, RunMerger& merger) const {
     const std::uint32_t id = ids[i];
     const std::size_t j = next[id == CellMap::kNone ? 2 : HalfOf(id)]++;
     to[j] = merged[i];
+    to[j].cell[3] = SlotOf(merged[i].cell[0], merged[i].cell[1], merged[i].cell[2]);
     to_block[j] = id;
   }
   runs.Resize(n);
@@ -524,7 +525,7 @@ std::size_t VoxelMap::InsertPart(const std::vector<RunBuffer>& lists, int part) 
   const BlockStore::View blocks = im.blocks.view();
   auto apply = [blocks, frame, cap, max_count, inv_voxel](const PointRun& run, std::uint32_t id) {
     BlockHeader& b = blocks.header(id);
-    const int slot = SlotOf(run.cell[0], run.cell[1], run.cell[2]);
+    const int slot = run.cell[3];
     Voxel& v = blocks.voxels(id)[slot];
     const std::uint64_t bit = 1ull << slot;
     int added = 0;
@@ -565,7 +566,7 @@ std::size_t VoxelMap::InsertPart(const std::vector<RunBuffer>& lists, int part) 
     for (std::size_t i = 0; i < n; ++i) {
       if (i + kAhead < n) {
         const I4 c = runs[i + kAhead].cell;
-        __builtin_prefetch(blocks.voxels(ids[i + kAhead]) + SlotOf(c[0], c[1], c[2]), 1);
+        __builtin_prefetch(blocks.voxels(ids[i + kAhead]) + c[3], 1);
         __builtin_prefetch(&blocks.header(ids[i + kAhead]), 1);
       }
       new_voxels += apply(runs[i], ids[i]);
