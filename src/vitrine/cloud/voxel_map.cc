@@ -455,7 +455,9 @@ void VoxelMap::PrepareRuns(RunBuffer& runs, RunMerger& merger) const {
     const PointRun& r = raw[i];
     const std::size_t h = RunMerger::SlotOf(r.cell);
     const std::uint32_t e = slot[h];
-    const std::size_t j = e == 0 ? n : e - 1;
+    // (Where the slot is empty, j is 0, not n: the load then does not wait on the loop's
+    // previous step.)
+    const std::size_t j = e == 0 ? 0 : e - 1;
     const bool hit = (e != 0) & AllSet(merged[j].cell == r.cell);
     const std::size_t k = hit ? j : n;
     const I4 keep = I4{} - static_cast<std::int32_t>(hit);  // a new run's old content (garbage) is masked out
