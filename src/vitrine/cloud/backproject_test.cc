@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "vitrine/core/error.h"
 #include "vitrine/core/stereo_calibration.h"
@@ -99,6 +100,44 @@ TEST(DepthToCloud, LimitsMaskStrideAndPose) {
   EXPECT_THROW(DepthToCloud(cv::Mat(4, 4, CV_8U), {}, cam), InputError);
   opt.max_depth = -1;
   EXPECT_THROW(DepthToCloud(depth, {}, cam, opt), OptionsError);
+}
+
+// Colour comes from BGR, BGRA or grey images, every column of a sampled row included (the
+// last one is read byte by byte: a whole-word read could pass the image's end).
+TEST(DepthToCloud, ColourFromBgrBgraAndGreyInEveryColumn) {
+  PinholeCamera cam = TestCamera();
+  cam.width = 7;
+  cam.height = 3;
+  cam.cx = 3;
+  cam.cy = 1;
+  const cv::Mat depth(3, 7, CV_32F, cv::Scalar(1.5f));
+  cv::Mat bgr(3, 7, CV_8UC3), bgra, grey;
+  for (int v = 0; v < 3; ++v) {
+    for (int u = 0; u < 7; ++u) bgr.at<cv::Vec3b>(v, u) = cv::Vec3b(10 * u + v, 100 + u, 200 + v);
+  }
+  cv::cvtColor(bgr, bgra, cv::COLOR_BGR2BGRA);
+  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  for (int stride : {1, 2}) {
+    BackprojectOptions opt;
+    opt.stride = stride;
+    for (const cv::Mat* image : {&bgr, &bgra, &grey}) {
+      // Also a view into a larger image (rows not contiguous), ending at that image's end.
+      cv::Mat big(5, 9, image->type(), cv::Scalar::all(77));
+      image->copyTo(big(cv::Rect(2, 2, 7, 3)));
+      for (const cv::Mat& colour : {*image, big(cv::Rect(2, 2, 7, 3))}) {
+        const PointCloud cloud = DepthToCloud(depth, colour, cam, opt);
+        ASSERT_EQ(cloud.size(), static_cast<std::size_t>(((3 + stride - 1) / stride) * ((7 + stride - 1) / stride)));
+        std::size_t i = 0;
+        for (int v = 0; v < 3; v += stride) {
+          for (int u = 0; u < 7; u += stride, ++i) {
+            const std::uint8_t* px = colour.ptr<std::uint8_t>(v) + u * colour.channels();
+            const Rgb want = colour.channels() == 1 ? Rgb{px[0], px[0], px[0]} : Rgb{px[2], px[1], px[0]};
+            EXPECT_EQ(cloud.colors[i], want) << "pixel " << u << "," << v << " channels " << colour.channels();
+          }
+        }
+      }
+    }
+  }
 }
 
 TEST(DisparityToCloud, MatchesReprojectImageTo3DAndDepthPath) {
