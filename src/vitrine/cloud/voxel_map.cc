@@ -208,7 +208,7 @@ struct PointRun {
   F4 rgb;   // sum of their colours; lane 3 is 0
 };
 
-// The runs of a band of rows. First filled by AppendRuns (the last run is the open one);
+// The runs of a band of rows. First filled by a RunWriter (the last run is the open one);
 // then VoxelMap::PrepareRuns sums the runs of each voxel and files them by their block in
 // three segments: in the map's half 0, in half 1, missing (made by InsertRuns). Capacity
 // is kept from frame to frame.

@@ -10,11 +10,12 @@
 // are removed once misses outweigh hits and have been seen several times.
 //
 // Voxels live in hashed 4x4x4 blocks. A frame's points, in pixel order, are first summed
-// over runs of consecutive points in one voxel (neighbouring pixels), then the runs of
-// one voxel within a band of rows are summed; each sum then updates its voxel, in a block
-// found through a small cache in front of the hash, and two threads update the two halves
-// of the blocks side by side. LocalGlobalMap builds both maps' runs while
-// back-projecting, in parallel over bands of rows, without storing the frame's points. Results do not depend on the thread count.
+// over runs of consecutive points in one voxel (neighbouring pixels), then the runs of one
+// voxel within a band of rows are summed and filed by the half of the blocks their block
+// is in; two threads then update the two halves side by side, each sum updating its voxel
+// once. LocalGlobalMap builds both maps' runs while back-projecting, in parallel over
+// bands of rows, without storing the frame's points. Results do not depend on the thread
+// count.
 #include <Eigen/Geometry>
 #include <memory>
 #include <opencv2/core.hpp>
@@ -124,7 +125,7 @@ struct LocalGlobalMapOptions {
 
 // Seconds spent per stage of AddFrame, summed over frames.
 struct MapTimings {
-  double backproject = 0;   // depth -> world points, summed per voxel (and the depth pooled for the free-space test)
+  double backproject = 0;   // depth -> runs summed per voxel (and the depth pooled for the free-space test)
   double carve_local = 0, carve_global = 0;    // free-space tests
   double insert_local = 0, insert_global = 0;  // the maps' updates from the frame's points
   double keyframe = 0;      // local-map cropping at new keyframes
