@@ -67,6 +67,45 @@ TEST(VoxelMap, CentroidsHitsPerFrameAndBoundedWeight) {
   EXPECT_NEAR(c.points[first].x(), 0.09f, 1e-3f);
 }
 
+// Points of one voxel that are not consecutive (the voxel spans several rows of a frame)
+// come as several runs, which are summed before the voxel is updated: still one hit.
+TEST(VoxelMap, RunsOfOneVoxelAreSummed) {
+  VoxelMapOptions opt;
+  opt.voxel_size = 0.1;
+  VoxelMap map(opt);
+  std::vector<Eigen::Vector3f> points;
+  std::vector<Rgb> colors;
+  for (int k = 0; k < 12; ++k) {  // alternating between two voxels, and a third one
+    points.push_back(k % 2 ? Eigen::Vector3f(0.31f, 0.02f, 0.05f + 0.001f * k) : Eigen::Vector3f(0.01f + 0.002f * k, 0.02f, 0.03f));
+    colors.push_back(k % 2 ? Rgb{200, 100, 0} : Rgb{static_cast<std::uint8_t>(10 * k), 60, 90});
+  }
+  points.push_back({-0.25f, 0.05f, 0.05f});
+  colors.push_back({1, 2, 3});
+  map.Insert(points, colors);
+  ASSERT_EQ(map.size(), 3u);
+  const PointCloud c = map.ToPointCloud();
+  ASSERT_EQ(c.size(), 3u);
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    if (c.points[i].x() < 0) {
+      EXPECT_NEAR(c.points[i].x(), -0.25f, 1e-6f);
+    } else if (c.points[i].x() < 0.1f) {  // even k: x = 0.01 + 0.002 k, k = 0, 2, ..., 10
+      EXPECT_NEAR(c.points[i].x(), 0.02f, 1e-6f);
+      EXPECT_EQ(c.colors[i], (Rgb{50, 60, 90}));
+    } else {  // odd k: z = 0.05 + 0.001 k, k = 1, 3, ..., 11
+      EXPECT_NEAR(c.points[i].z(), 0.056f, 1e-6f);
+      EXPECT_EQ(c.colors[i], (Rgb{200, 100, 0}));
+    }
+  }
+  // One frame, one hit each: with min_hits 2 nothing is output after this frame.
+  VoxelMapOptions two = opt;
+  two.min_hits = 2;
+  VoxelMap twice(two);
+  twice.Insert(points, colors);
+  EXPECT_TRUE(twice.ToPointCloud().empty());
+  twice.Insert(points, colors);
+  EXPECT_EQ(twice.ToPointCloud().size(), 3u);
+}
+
 TEST(VoxelMap, CarvingAfterAnInsertSkipsTheVoxelsItHit) {
   VoxelMapOptions opt;
   opt.voxel_size = 0.02;
