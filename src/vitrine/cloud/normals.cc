@@ -105,8 +105,10 @@ Eigen::Vector3d SmallestEigenvector(const Eigen::Matrix3d& covariance) {
   const double c02 = A(0, 1) * A(1, 2) - b11 * A(0, 2);
   const double half_det = std::clamp((b00 * c00 - A(0, 1) * c01 + A(0, 2) * c02) / (p * p * p) * 0.5, -1.0, 1.0);
   const double angle = std::acos(half_det) / 3;
-  constexpr double kTwoThirdsPi = 2.09439510239319549;
-  const double beta2 = std::cos(angle) * 2, beta0 = std::cos(angle + kTwoThirdsPi) * 2, beta1 = -(beta0 + beta2);
+  // cos(angle + 2 pi / 3) from cos and sin of angle (in [0, pi / 3], so sin >= 0): one libm call less.
+  constexpr double kSqrt3 = 1.73205080756887729;
+  const double ca = std::cos(angle), sa = std::sqrt(std::max(0.0, 1 - ca * ca));
+  const double beta2 = ca * 2, beta0 = -ca - kSqrt3 * sa, beta1 = -(beta0 + beta2);
   const double e0 = q + p * beta0, e1 = q + p * beta1, e2 = q + p * beta2;
   // Start from the eigenvalue farthest from the other two (best conditioned).
   if (half_det >= 0) {
@@ -143,18 +145,21 @@ struct Candidates {
     x.resize(size + 8);
     y.resize(size + 8);
     z.resize(size + 8);
-    id.resize(size);
+    id.resize(size + 8);
     std::size_t t = 0;
     for (const auto& r : ranges) {
       const std::size_t n = r.end - r.begin;
       std::copy_n(X + r.begin, n, x.begin() + static_cast<std::ptrdiff_t>(t));
       std::copy_n(Y + r.begin, n, y.begin() + static_cast<std::ptrdiff_t>(t));
       std::copy_n(Z + r.begin, n, z.begin() + static_cast<std::ptrdiff_t>(t));
-      for (std::uint32_t j = r.begin; j < r.end; ++j) id[t++] = j;
+      std::uint32_t* dst = id.data() + t;
+      for (std::uint32_t j = 0; j < n; ++j) dst[j] = r.begin + j;
+      t += n;
     }
     std::fill_n(x.begin() + static_cast<std::ptrdiff_t>(size), 8, kInf);
     std::fill_n(y.begin() + static_cast<std::ptrdiff_t>(size), 8, kInf);
     std::fill_n(z.begin() + static_cast<std::ptrdiff_t>(size), 8, kInf);
+    std::fill_n(id.begin() + static_cast<std::ptrdiff_t>(size), 8, 0u);
   }
 };
 
@@ -181,44 +186,41 @@ void LadderDistancesScalar(const Candidates& c, float px, float py, float pz, co
   within[0] = w0, within[1] = w1, within[2] = w2, within[3] = w3, within[4] = w4, within[5] = w5;
 }
 
-// Positions of the candidates with d2 <= keep, in order; sel needs 8 spare slots.
-std::size_t SelectWithinScalar(const float* d2, std::size_t n, float keep, std::uint32_t* sel) {
-  std::size_t kept = 0;
-  for (std::uint32_t t = 0; t < n; ++t) {  // branch-free compaction
-    sel[kept] = t;
-    kept += d2[t] <= keep;
-  }
-  return kept;
-}
-
 #ifdef VITRINE_CLOUD_X86
-__attribute__((target("avx2"))) std::uint32_t NegatedLaneSum(__m256i v) {
-  alignas(32) std::int32_t lanes[8];
-  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), v);
-  std::int32_t s = 0;
-  for (const std::int32_t l : lanes) s += l;
-  return static_cast<std::uint32_t>(-s);
-}
-
 // No FMA on purpose: the same rounding as the scalar kernel, so both pick the same candidates.
 // The +inf padding counts nowhere.
 __attribute__((target("avx2"))) void LadderDistancesAvx2(const Candidates& c, float px, float py, float pz, const float* bound,
                                                         float* d2, std::uint32_t* within) {
+  static_assert(kLadderSteps == 6);
   const __m256 vx = _mm256_set1_ps(px), vy = _mm256_set1_ps(py), vz = _mm256_set1_ps(pz);
-  __m256i count[kLadderSteps];  // minus the counts (compare masks are -1)
-  for (int b = 0; b < kLadderSteps; ++b) count[b] = _mm256_setzero_si256();
+  // Named locals, not arrays: the bounds stay in registers (or fold into the compares)
+  // instead of being reloaded around the d2 stores, which may alias them.
+  const __m256 b0 = _mm256_set1_ps(bound[0]), b1 = _mm256_set1_ps(bound[1]), b2 = _mm256_set1_ps(bound[2]),
+               b3 = _mm256_set1_ps(bound[3]), b4 = _mm256_set1_ps(bound[4]), b5 = _mm256_set1_ps(bound[5]);
+  __m256i c0 = _mm256_setzero_si256(), c1 = c0, c2 = c0, c3 = c0, c4 = c0, c5 = c0;  // minus the counts
   const float *X = c.x.data(), *Y = c.y.data(), *Z = c.z.data();
-  for (std::size_t t = 0; t < c.size; t += 8) {
+  const std::size_t n = c.size;
+  for (std::size_t t = 0; t < n; t += 8) {
     const __m256 dx = _mm256_sub_ps(_mm256_loadu_ps(X + t), vx);
     const __m256 dy = _mm256_sub_ps(_mm256_loadu_ps(Y + t), vy);
     const __m256 dz = _mm256_sub_ps(_mm256_loadu_ps(Z + t), vz);
     const __m256 e = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)), _mm256_mul_ps(dz, dz));
     _mm256_storeu_ps(d2 + t, e);
-    for (int b = 0; b < kLadderSteps; ++b) {
-      count[b] = _mm256_add_epi32(count[b], _mm256_castps_si256(_mm256_cmp_ps(e, _mm256_set1_ps(bound[b]), _CMP_LE_OQ)));
-    }
+    c0 = _mm256_add_epi32(c0, _mm256_castps_si256(_mm256_cmp_ps(e, b0, _CMP_LE_OQ)));
+    c1 = _mm256_add_epi32(c1, _mm256_castps_si256(_mm256_cmp_ps(e, b1, _CMP_LE_OQ)));
+    c2 = _mm256_add_epi32(c2, _mm256_castps_si256(_mm256_cmp_ps(e, b2, _CMP_LE_OQ)));
+    c3 = _mm256_add_epi32(c3, _mm256_castps_si256(_mm256_cmp_ps(e, b3, _CMP_LE_OQ)));
+    c4 = _mm256_add_epi32(c4, _mm256_castps_si256(_mm256_cmp_ps(e, b4, _CMP_LE_OQ)));
+    c5 = _mm256_add_epi32(c5, _mm256_castps_si256(_mm256_cmp_ps(e, b5, _CMP_LE_OQ)));
   }
-  for (int b = 0; b < kLadderSteps; ++b) within[b] = NegatedLaneSum(count[b]);
+  // Lane sums of the six counts: hadd trees, then the two halves added.
+  const __m256i h0 = _mm256_hadd_epi32(_mm256_hadd_epi32(c0, c1), _mm256_hadd_epi32(c2, c3));
+  const __m256i h1 = _mm256_hadd_epi32(_mm256_hadd_epi32(c4, c5), _mm256_setzero_si256());
+  const __m128i s0 = _mm_sub_epi32(_mm_setzero_si128(), _mm_add_epi32(_mm256_castsi256_si128(h0), _mm256_extracti128_si256(h0, 1)));
+  const __m128i s1 = _mm_sub_epi32(_mm_setzero_si128(), _mm_add_epi32(_mm256_castsi256_si128(h1), _mm256_extracti128_si256(h1, 1)));
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(within), s0);
+  within[4] = static_cast<std::uint32_t>(_mm_cvtsi128_si32(s1));
+  within[5] = static_cast<std::uint32_t>(_mm_extract_epi32(s1, 1));
 }
 
 // For each 8-bit mask, the positions of its set bits packed to the front (one byte each).
@@ -236,20 +238,194 @@ const std::array<std::uint64_t, 256>& CompressTable() {
   return table;
 }
 
-// d2 past n must be +inf (as LadderDistancesAvx2 leaves it).
-__attribute__((target("avx2"))) std::size_t SelectWithinAvx2(const float* d2, std::size_t n, float keep, std::uint32_t* sel) {
+#endif
+
+// The candidates with d2 <= keep, compacted (coordinates and ids) into s*, in order; the
+// outputs need 8 spare slots.
+struct Selected {
+  std::vector<float> x, y, z;
+  std::vector<std::uint32_t> id;
+  void Reserve(std::size_t n) {
+    if (x.size() < n) {
+      x.resize(n);
+      y.resize(n);
+      z.resize(n);
+      id.resize(n);
+    }
+  }
+};
+
+std::size_t SelectCompactScalar(const Candidates& c, const float* d2, float keep, Selected& s) {
+  std::size_t kept = 0;
+  float *sx = s.x.data(), *sy = s.y.data(), *sz = s.z.data();
+  std::uint32_t* sid = s.id.data();
+  for (std::size_t t = 0; t < c.size; ++t) {  // branch-free compaction
+    sx[kept] = c.x[t];
+    sy[kept] = c.y[t];
+    sz[kept] = c.z[t];
+    sid[kept] = c.id[t];
+    kept += d2[t] <= keep;
+  }
+  return kept;
+}
+
+// Keys ((float bits of the double d^2) << 32 | id) of the selected candidates with
+// d^2 < r2, split at sure_below into near and band (each needs kept + 4 slots).
+void KeysScalar(const Selected& s, std::size_t kept, float px, float py, float pz, double r2, std::uint64_t sure_below,
+                std::uint64_t* near, std::uint64_t* band, std::size_t& n_near_out, std::size_t& n_band_out) {
+  std::size_t n_near = 0, n_band = 0;
+  for (std::size_t t = 0; t < kept; ++t) {
+    // Open3D's distance: double differences of the float coordinates, summed x, y, z;
+    // it keeps the nearest max_nn with d^2 < r^2.
+    const double ex = static_cast<double>(s.x[t]) - px, ey = static_cast<double>(s.y[t]) - py,
+                 ez = static_cast<double>(s.z[t]) - pz;
+    const double e2 = ex * ex + ey * ey + ez * ez;
+    const std::uint64_t key = (static_cast<std::uint64_t>(std::bit_cast<std::uint32_t>(static_cast<float>(e2))) << 32) | s.id[t];
+    const bool in = e2 < r2, sure = key < sure_below;
+    near[n_near] = key;
+    band[n_band] = key;
+    n_near += in && sure;
+    n_band += in && !sure;
+  }
+  n_near_out = n_near;
+  n_band_out = n_band;
+}
+
+// Raw moments (sum x, y, z, xx, xy, xz, yy, yz, zz) of the points keys[0, n) index, summed
+// in four interleaved lanes (t % 4) reduced as (l0 + l1) + (l2 + l3): the AVX2 kernel's order.
+// Returns the largest key's high half.
+std::uint32_t MomentsScalar(const std::uint64_t* keys, std::size_t n, const float* X, const float* Y, const float* Z, double* m) {
+  double acc[9][4] = {};
+  std::uint32_t hi = 0;
+  for (std::size_t t = 0; t < n; ++t) {
+    const std::uint64_t e = keys[t];
+    const auto j = static_cast<std::uint32_t>(e);
+    hi = std::max(hi, static_cast<std::uint32_t>(e >> 32));
+    const double x = X[j], y = Y[j], z = Z[j];
+    const std::size_t l = t & 3;
+    acc[0][l] += x;
+    acc[1][l] += y;
+    acc[2][l] += z;
+    acc[3][l] += x * x;
+    acc[4][l] += x * y;
+    acc[5][l] += x * z;
+    acc[6][l] += y * y;
+    acc[7][l] += y * z;
+    acc[8][l] += z * z;
+  }
+  for (int i = 0; i < 9; ++i) m[i] = (acc[i][0] + acc[i][1]) + (acc[i][2] + acc[i][3]);
+  return hi;
+}
+
+#ifdef VITRINE_CLOUD_X86
+__attribute__((target("avx2"))) std::size_t SelectCompactAvx2(const Candidates& c, const float* d2, float keep, Selected& s) {
   const auto& table = CompressTable();
   const __m256 vk = _mm256_set1_ps(keep);
-  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  float *sx = s.x.data(), *sy = s.y.data(), *sz = s.z.data();
+  std::uint32_t* sid = s.id.data();
+  const float *X = c.x.data(), *Y = c.y.data(), *Z = c.z.data();
+  const std::uint32_t* I = c.id.data();
   std::size_t kept = 0;
-  for (std::size_t t = 0; t < n; t += 8) {
+  for (std::size_t t = 0; t < c.size; t += 8) {
     const int mask = _mm256_movemask_ps(_mm256_cmp_ps(_mm256_loadu_ps(d2 + t), vk, _CMP_LE_OQ));
     const __m256i pos = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(static_cast<long long>(table[mask])));
-    const __m256i idx = _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(t)), _mm256_permutevar8x32_epi32(lane, pos));
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(sel + kept), idx);
+    _mm256_storeu_ps(sx + kept, _mm256_permutevar8x32_ps(_mm256_loadu_ps(X + t), pos));
+    _mm256_storeu_ps(sy + kept, _mm256_permutevar8x32_ps(_mm256_loadu_ps(Y + t), pos));
+    _mm256_storeu_ps(sz + kept, _mm256_permutevar8x32_ps(_mm256_loadu_ps(Z + t), pos));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(sid + kept),
+                        _mm256_permutevar8x32_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(I + t)), pos));
     kept += static_cast<std::size_t>(std::popcount(static_cast<unsigned>(mask)));
   }
   return kept;
+}
+
+// For each 4-bit mask of 64-bit lanes, the 32-bit lane permutation packing them to the front.
+const std::array<std::array<std::int32_t, 8>, 16>& Compress64Table() {
+  static const std::array<std::array<std::int32_t, 8>, 16> table = [] {
+    std::array<std::array<std::int32_t, 8>, 16> t{};
+    for (int m = 0; m < 16; ++m) {
+      int k = 0;
+      for (int b = 0; b < 4; ++b) {
+        if (m & (1 << b)) {
+          t[m][2 * k] = 2 * b;
+          t[m][2 * k + 1] = 2 * b + 1;
+          ++k;
+        }
+      }
+    }
+    return t;
+  }();
+  return table;
+}
+
+__attribute__((target("avx2"))) void KeysAvx2(const Selected& s, std::size_t kept, float px, float py, float pz, double r2,
+                                              std::uint64_t sure_below, std::uint64_t* near, std::uint64_t* band,
+                                              std::size_t& n_near_out, std::size_t& n_band_out) {
+  const auto& table = Compress64Table();
+  const __m256d vx = _mm256_set1_pd(px), vy = _mm256_set1_pd(py), vz = _mm256_set1_pd(pz), vr2 = _mm256_set1_pd(r2);
+  // Keys are below 2^63 (non-negative float bits), so the signed compare orders them.
+  const __m256i vsure = _mm256_set1_epi64x(static_cast<long long>(sure_below));
+  std::size_t n_near = 0, n_band = 0;
+  for (std::size_t t = 0; t < kept; t += 4) {
+    const __m256d ex = _mm256_sub_pd(_mm256_cvtps_pd(_mm_loadu_ps(s.x.data() + t)), vx);
+    const __m256d ey = _mm256_sub_pd(_mm256_cvtps_pd(_mm_loadu_ps(s.y.data() + t)), vy);
+    const __m256d ez = _mm256_sub_pd(_mm256_cvtps_pd(_mm_loadu_ps(s.z.data() + t)), vz);
+    const __m256d e2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(ex, ex), _mm256_mul_pd(ey, ey)), _mm256_mul_pd(ez, ez));
+    const __m256i f = _mm256_cvtepu32_epi64(_mm_castps_si128(_mm256_cvtpd_ps(e2)));
+    const __m256i id = _mm256_cvtepu32_epi64(_mm_loadu_si128(reinterpret_cast<const __m128i*>(s.id.data() + t)));
+    const __m256i key = _mm256_or_si256(_mm256_slli_epi64(f, 32), id);
+    const __m256i in = _mm256_castpd_si256(_mm256_cmp_pd(e2, vr2, _CMP_LT_OQ));  // +inf padding: never in
+    const __m256i sure = _mm256_cmpgt_epi64(vsure, key);
+    const int mn = _mm256_movemask_pd(_mm256_castsi256_pd(_mm256_and_si256(in, sure)));
+    const int mb = _mm256_movemask_pd(_mm256_castsi256_pd(_mm256_andnot_si256(sure, in)));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(near + n_near),
+                        _mm256_permutevar8x32_epi32(key, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(table[mn].data()))));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(band + n_band),
+                        _mm256_permutevar8x32_epi32(key, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(table[mb].data()))));
+    n_near += static_cast<std::size_t>(std::popcount(static_cast<unsigned>(mn)));
+    n_band += static_cast<std::size_t>(std::popcount(static_cast<unsigned>(mb)));
+  }
+  n_near_out = n_near;
+  n_band_out = n_band;
+}
+
+// (l0 + l1) + (l2 + l3) of a and b, as the two lanes of one vector.
+__attribute__((target("avx2"), always_inline)) inline __m128d Reduce2(__m256d a, __m256d b) {
+  const __m256d h = _mm256_hadd_pd(a, b);  // (a0 + a1, b0 + b1, a2 + a3, b2 + b3)
+  return _mm_add_pd(_mm256_castpd256_pd128(h), _mm256_extractf128_pd(h, 1));
+}
+
+// keys[n, n + 4) must index a zero point (the grid's sentinel) with a zero high half.
+__attribute__((target("avx2"))) std::uint32_t MomentsAvx2(const std::uint64_t* keys, std::size_t n, const float* X, const float* Y,
+                                                          const float* Z, double* m) {
+  __m256d sx = _mm256_setzero_pd(), sy = sx, sz = sx, sxx = sx, sxy = sx, sxz = sx, syy = sx, syz = sx, szz = sx;
+  __m256i hi = _mm256_setzero_si256();
+  const __m256i low = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
+  for (std::size_t t = 0; t < n; t += 4) {
+    const __m256i key = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(keys + t));
+    hi = _mm256_max_epu32(hi, key);  // odd lanes: the high halves
+    const __m128i idx = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(key, low));
+    const __m256d x = _mm256_cvtps_pd(_mm_i32gather_ps(X, idx, 4));
+    const __m256d y = _mm256_cvtps_pd(_mm_i32gather_ps(Y, idx, 4));
+    const __m256d z = _mm256_cvtps_pd(_mm_i32gather_ps(Z, idx, 4));
+    sx = _mm256_add_pd(sx, x);
+    sy = _mm256_add_pd(sy, y);
+    sz = _mm256_add_pd(sz, z);
+    sxx = _mm256_add_pd(sxx, _mm256_mul_pd(x, x));
+    sxy = _mm256_add_pd(sxy, _mm256_mul_pd(x, y));
+    sxz = _mm256_add_pd(sxz, _mm256_mul_pd(x, z));
+    syy = _mm256_add_pd(syy, _mm256_mul_pd(y, y));
+    syz = _mm256_add_pd(syz, _mm256_mul_pd(y, z));
+    szz = _mm256_add_pd(szz, _mm256_mul_pd(z, z));
+  }
+  _mm_storeu_pd(m + 0, Reduce2(sx, sy));
+  _mm_storeu_pd(m + 2, Reduce2(sz, sxx));
+  _mm_storeu_pd(m + 4, Reduce2(sxy, sxz));
+  _mm_storeu_pd(m + 6, Reduce2(syy, syz));
+  const __m128d zz = Reduce2(szz, szz);
+  _mm_storel_pd(m + 8, zz);
+  const __m128i h = _mm_max_epu32(_mm256_castsi256_si128(hi), _mm256_extracti128_si256(hi, 1));
+  return std::max(static_cast<std::uint32_t>(_mm_extract_epi32(h, 1)), static_cast<std::uint32_t>(_mm_extract_epi32(h, 3)));
 }
 #endif
 
@@ -316,9 +492,9 @@ class ColumnGrid {
       col_x_.push_back(static_cast<int>(key >> 32));
       col_y_.push_back(static_cast<int>(static_cast<std::uint32_t>(key)));
     }
-    x_.resize(n);
-    y_.resize(n);
-    z_.resize(n);
+    x_.resize(n + 1);  // [n]: a zero point, the kernels' padding
+    y_.resize(n + 1);
+    z_.resize(n + 1);
     ParallelFor(static_cast<int>(col_x_.size()), threads, [&](int begin, int end) {
       for (int c = begin; c < end; ++c) {
         // z order, ties by index: deterministic.
@@ -342,6 +518,8 @@ class ColumnGrid {
   const float* z() const { return z_.data(); }
   // Original index of sorted point k.
   std::uint32_t id(std::uint32_t k) const { return id_[k]; }
+  // Index of the zero point after the last.
+  std::uint32_t sentinel() const { return static_cast<std::uint32_t>(x_.size() - 1); }
 
   // Appends the runs of points within the box [lo, hi] dilated by `radius` (a superset:
   // whole columns in x, y, exact in z).
@@ -408,35 +586,39 @@ class ColumnGrid {
   std::vector<float> x_, y_, z_;
 };
 
-}  // namespace
+// What one chunk of columns of the normal search reads and writes.
+struct NormalsJob {
+  const NormalOptions& options;
+  const ColumnGrid& grid;
+  double r2, cell;
+  std::size_t max_nn;
+  std::vector<Eigen::Vector3f>& normals;
+};
 
-
-std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const NormalOptions& options) {
-  options.Check();
-  cloud.Check();
-  std::vector<Eigen::Vector3f> normals(cloud.size(), Eigen::Vector3f(0, 0, 1));
-  if (cloud.empty()) return normals;
-  const double r2 = options.radius * options.radius;
-  const std::size_t max_nn = static_cast<std::size_t>(options.max_neighbours);
-  // Two levels. Neighbouring points have about the same distance to their max_nn-th
-  // neighbour, so a run of points first gathers candidates only a little beyond the last
-  // point's; a point with at least max_nn candidates that close cannot have a farther one
-  // among its nearest, and only the others gather the full radius.
-  const double cell = options.radius * 0.5 * (1 + 1e-3);  // widened radii still reach only two columns
-  const ColumnGrid grid(cloud.points, cell, options.threads);
+// The search and normals of columns [begin, end). Inlined into a plain and an AVX2-targeted
+// wrapper, so the AVX2 kernels inline into the latter (no FMA either way: same rounding).
+template <bool kAvx2>
+__attribute__((always_inline)) inline void NormalsChunk(const NormalsJob& job, int begin, int end) {
+  const NormalOptions& options = job.options;
+  const ColumnGrid& grid = job.grid;
+  const double r2 = job.r2, cell = job.cell;
+  const std::size_t max_nn = job.max_nn;
+  std::vector<Eigen::Vector3f>& normals = job.normals;
   const float* X = grid.x();
   const float* Y = grid.y();
   const float* Z = grid.z();
   // Candidate sets are gathered a little wider than the float bounds below use.
   constexpr double kWiden = 1 + 1e-4;
   constexpr double kGatherMargin = 1.22;
-  const bool avx2 = options.simd && UseAvx2Kernels();
-  ParallelFor(static_cast<int>(grid.column_count()), options.threads, [&](int begin, int end) {
+  // Runs of a column share one candidate set: shorter runs gather more often but scan
+  // fewer candidates per point.
+  constexpr double kRunH = 0.6;
+  constexpr bool avx2 = kAvx2;
     std::vector<ColumnGrid::Range> ranges;
     std::vector<ColumnGrid::ColumnCursor> columns, outer_columns;
     Candidates inner, outer;
     std::vector<float> d2;
-    std::vector<std::uint32_t> sel;
+    Selected sel_pts;
     std::vector<std::uint64_t> near, band;  // (float bits of d^2) << 32 | sorted index: integer order = distance order
     // Squared distance to the max_nn-th neighbour of the last point; the first guess is a
     // plane sampled at a quarter of the radius.
@@ -448,7 +630,7 @@ std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const Norm
       outer_columns = columns;
       for (std::uint32_t rb = cb; rb < ce;) {
         std::uint32_t re = rb + 1;
-        while (re < ce && Z[re] - Z[rb] <= static_cast<float>(cell)) ++re;
+        while (re < ce && Z[re] - Z[rb] <= static_cast<float>(cell * kRunH)) ++re;
         Eigen::Vector3f lo(X[rb], Y[rb], Z[rb]), hi = lo;
         for (std::uint32_t k = rb + 1; k < re; ++k) {
           lo = lo.cwiseMin(Eigen::Vector3f(X[k], Y[k], Z[k]));
@@ -468,8 +650,7 @@ std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const Norm
           std::size_t kept = 0;
           std::uint64_t sure_below = 0;
           for (int level = 0;; ++level) {
-            d2.resize(cand->size + 8);
-            sel.resize(cand->size + 8);
+            if (d2.size() < cand->size + 8) d2.resize(cand->size + 8);
             // Distances, and how many fall within a ladder of bounds just around the last
             // point's max_nn-th distance: the smallest bound holding max_nn points leaves few
             // candidates beyond max_nn to drop. The last bound is the limit itself.
@@ -499,34 +680,31 @@ std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const Norm
             }
             // bound[last] == limit; a smaller step already holding max_nn points (or the
             // last one) decides which candidates are selected from.
+            sel_pts.Reserve(cand->size + 8);
             if (avx2) {
 #ifdef VITRINE_CLOUD_X86
-              kept = SelectWithinAvx2(d2.data(), cand->size, bound[step], sel.data());
+              kept = SelectCompactAvx2(*cand, d2.data(), bound[step], sel_pts);
+              std::fill_n(sel_pts.x.begin() + static_cast<std::ptrdiff_t>(kept), 4, std::numeric_limits<float>::infinity());
 #endif
             } else {
-              kept = SelectWithinScalar(d2.data(), cand->size, bound[step], sel.data());
+              kept = SelectCompactScalar(*cand, d2.data(), bound[step], sel_pts);
             }
             if (step > 0) sure_below = static_cast<std::uint64_t>(std::bit_cast<std::uint32_t>(bound[step - 1])) << 32;
             break;
           }
           // Keys below the ladder step under the chosen one are nearer than every other key
           // and need no ordering; only the band between the two steps is selected from.
-          near.resize(kept);
-          band.resize(kept);
+          if (near.size() < kept + 8) {
+            near.resize(kept + 8);
+            band.resize(kept + 8);
+          }
           std::size_t n_near = 0, n_band = 0;
-          for (std::size_t t = 0; t < kept; ++t) {
-            const std::uint32_t c = sel[t], j = cand->id[c];
-            // Open3D's distance: double differences of the float coordinates, summed x, y, z;
-            // it keeps the nearest max_nn with d^2 < r^2.
-            const double ex = static_cast<double>(cand->x[c]) - px, ey = static_cast<double>(cand->y[c]) - py,
-                         ez = static_cast<double>(cand->z[c]) - pz;
-            const double e2 = ex * ex + ey * ey + ez * ez;
-            const std::uint64_t key = (static_cast<std::uint64_t>(std::bit_cast<std::uint32_t>(static_cast<float>(e2))) << 32) | j;
-            const bool in = e2 < r2, sure = key < sure_below;
-            near[n_near] = key;
-            band[n_band] = key;
-            n_near += in && sure;
-            n_band += in && !sure;
+          if (avx2) {
+#ifdef VITRINE_CLOUD_X86
+            KeysAvx2(sel_pts, kept, px, py, pz, r2, sure_below, near.data(), band.data(), n_near, n_band);
+#endif
+          } else {
+            KeysScalar(sel_pts, kept, px, py, pz, r2, sure_below, near.data(), band.data(), n_near, n_band);
           }
           if (n_near >= max_nn) {
             n_near = KeepNearest(near.data(), n_near, max_nn);
@@ -535,29 +713,21 @@ std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const Norm
             std::copy_n(band.begin(), n_band, near.begin() + static_cast<std::ptrdiff_t>(n_near));
             n_near += n_band;
           }
-          near.resize(n_near);
-          if (n_near == max_nn) {  // the max_nn-th distance, for the next point's bounds
-            std::uint64_t far = 0;
-            for (const std::uint64_t e : near) far = std::max(far, e);
-            expect2 = std::bit_cast<float>(static_cast<std::uint32_t>(far >> 32));
-          }
-          if (near.size() < 3) continue;  // Open3D: identity covariance, normal (0, 0, 1)
+          if (n_near < 3) continue;  // Open3D: identity covariance, normal (0, 0, 1); max_nn >= 3
           // Covariance from raw moments in double, as Open3D's ComputeCovariance.
-          double m[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-          for (const std::uint64_t e : near) {
-            const auto j = static_cast<std::uint32_t>(e);
-            const double x = X[j], y = Y[j], z = Z[j];
-            m[0] += x;
-            m[1] += y;
-            m[2] += z;
-            m[3] += x * x;
-            m[4] += x * y;
-            m[5] += x * z;
-            m[6] += y * y;
-            m[7] += y * z;
-            m[8] += z * z;
+          double m[9];
+          std::uint32_t far_hi;
+          if (avx2) {
+#ifdef VITRINE_CLOUD_X86
+            std::fill_n(near.begin() + static_cast<std::ptrdiff_t>(n_near), 4, std::uint64_t{grid.sentinel()});
+            far_hi = MomentsAvx2(near.data(), n_near, X, Y, Z, m);
+#endif
+          } else {
+            far_hi = MomentsScalar(near.data(), n_near, X, Y, Z, m);
           }
-          const double inv_n = 1.0 / static_cast<double>(near.size());
+          // The max_nn-th distance, for the next point's bounds.
+          if (n_near == max_nn) expect2 = std::bit_cast<float>(far_hi);
+          const double inv_n = 1.0 / static_cast<double>(n_near);
           for (double& v : m) v *= inv_n;
           Eigen::Matrix3d cov;
           cov(0, 0) = m[3] - m[0] * m[0];
@@ -578,6 +748,36 @@ std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const Norm
         rb = re;
       }
     }
+}
+
+void NormalsChunkPlain(const NormalsJob& job, int begin, int end) { NormalsChunk<false>(job, begin, end); }
+#ifdef VITRINE_CLOUD_X86
+__attribute__((target("avx2"))) void NormalsChunkAvx2(const NormalsJob& job, int begin, int end) { NormalsChunk<true>(job, begin, end); }
+#endif
+
+}  // namespace
+
+
+std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const NormalOptions& options) {
+  options.Check();
+  cloud.Check();
+  std::vector<Eigen::Vector3f> normals(cloud.size(), Eigen::Vector3f(0, 0, 1));
+  if (cloud.empty()) return normals;
+  const double r2 = options.radius * options.radius;
+  const std::size_t max_nn = static_cast<std::size_t>(options.max_neighbours);
+  // Two levels. Neighbouring points have about the same distance to their max_nn-th
+  // neighbour, so a run of points first gathers candidates only a little beyond the last
+  // point's; a point with at least max_nn candidates that close cannot have a farther one
+  // among its nearest, and only the others gather the full radius.
+  const double cell = options.radius * 0.5 * (1 + 1e-3);  // widened radii still reach only two columns
+  const ColumnGrid grid(cloud.points, cell, options.threads);
+  const NormalsJob job{options, grid, r2, cell, max_nn, normals};
+  const bool avx2 = options.simd && UseAvx2Kernels();
+  ParallelFor(static_cast<int>(grid.column_count()), options.threads, [&](int begin, int end) {
+#ifdef VITRINE_CLOUD_X86
+    if (avx2) return NormalsChunkAvx2(job, begin, end);
+#endif
+    NormalsChunkPlain(job, begin, end);
   }, 16);
   return normals;
 }
