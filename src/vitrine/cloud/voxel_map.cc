@@ -180,8 +180,7 @@ class BlockStore {
 // a frame's runs revisit the same few hundred blocks row after row.
 class BlockCache {
  public:
-  BlockCache() { Clear(); }
-  void Clear() { key_.fill(kNoKey); }
+  BlockCache() { key_.fill(kNoKey); }
   template <typename Lookup>
   std::uint32_t Get(I4 cell, Lookup&& lookup) {
     const std::uint64_t key = PackCell(cell[0] >> kBlockShift, cell[1] >> kBlockShift, cell[2] >> kBlockShift);
@@ -943,24 +942,8 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
   if (carve) StartPooling(frame.depth(), mask, options_.local.free_window, scratch.pooled);
   const int pool_window = options_.local.free_window, pooled_rows = scratch.pooled.nearest.rows;
   const int stride = options_.stride;
-  // Each thread keeps its mergers (they cache the maps' block ids) over the bands it
-  // takes in this frame: a block spans several bands, and a lookup that misses the cache
-  // waits on the hash table's memory. Keyed by a number no other frame of any map gets.
-  static std::atomic<std::uint64_t> updates{0};
-  const std::uint64_t update = ++updates;
   ParallelFor(bands, 0, [&](int begin, int end) {
-    struct Mergers {
-      RunMerger local, global;
-      std::uint64_t update = 0;
-    };
-    thread_local Mergers mergers;
-    if (mergers.update != update) {
-      mergers.local.blocks.Clear();
-      mergers.global.blocks.Clear();
-      mergers.update = update;
-    }
-    RunMerger& local_merger = mergers.local;
-    RunMerger& global_merger = mergers.global;
+    RunMerger local_merger, global_merger;  // per map: they cache its block ids
     for (int band = begin; band < end; ++band) {
       const int r0 = band * kBandRows, r1 = std::min(frame.rows(), (band + 1) * kBandRows);
       const std::size_t capacity = static_cast<std::size_t>(r1 - r0) * frame.columns();
