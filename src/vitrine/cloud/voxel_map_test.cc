@@ -280,5 +280,39 @@ TEST(LocalGlobalMap, FrameUpdateEqualsBackProjectionThenInsert) {
   }
 }
 
+// With the free-space test too (its depth pooled inside the frame's bands), and with a
+// pixel stride: the maps are what inserting the frame's points and carving with the
+// frame gives, frame after frame.
+TEST(LocalGlobalMap, FrameUpdateWithFreeSpaceEqualsInsertThenCarve) {
+  const PinholeCamera cam = Cam();
+  const cv::Rect person(60, 30, 40, 60);
+  for (int stride : {1, 2}) {
+    LocalGlobalMapOptions opt;
+    opt.stride = stride;
+    LocalGlobalMap map(opt);
+    VoxelMap local(opt.local), global(opt.global);
+    std::size_t removed = 0;
+    for (int f = 0; f < 7; ++f) {
+      const cv::Mat depth = f < 3 ? Frame(person + cv::Point(3 * f, 0)) : Frame();  // the person walks, then is gone
+      const Eigen::Isometry3d pose = Pose(0.01 * f);
+      map.AddFrame(depth, {}, cam, pose);
+      BackprojectOptions bp;
+      bp.min_depth = opt.min_depth;
+      bp.max_depth = opt.max_depth;
+      bp.stride = stride;
+      const PointCloud points = DepthToCloud(depth, {}, cam, bp, {}, pose);
+      local.Insert(points.points, points.colors);
+      bp.stride = stride * opt.global_stride;
+      const PointCloud coarse = DepthToCloud(depth, {}, cam, bp, {}, pose);
+      global.Insert(coarse.points, coarse.colors);
+      if (f > 0) removed += local.CarveFreeSpace(depth, cam, pose, {}, true) + global.CarveFreeSpace(depth, cam, pose, {}, true);
+      ExpectSameMap(map.local().ToPointCloud(), local.ToPointCloud(), opt.local.voxel_size);
+      ExpectSameMap(map.global().ToPointCloud(), global.ToPointCloud(), opt.global.voxel_size);
+    }
+    EXPECT_GT(removed, 100u);
+    EXPECT_EQ(map.stats().removed_free, removed);
+  }
+}
+
 }  // namespace
 }  // namespace vitrine::cloud
