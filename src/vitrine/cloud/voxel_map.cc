@@ -240,13 +240,10 @@ class RunBuffer {
     return {data_[0].get() + begin, block_[0].get() + begin, end - begin};
   }
   void SetSegments(std::size_t end0, std::size_t end1) { segment_end_ = {end0, end1}; }
-  // Second arrays of the same capacity, for reordering; Swap makes them the first.
+  // Second arrays of the same capacity, where PrepareRuns sums the runs before filing
+  // them back into the first.
   PointRun* spare_data() { return data_[1].get(); }
   std::uint32_t* spare_block() { return block_[1].get(); }
-  void Swap() {
-    std::swap(data_[0], data_[1]);
-    std::swap(block_[0], block_[1]);
-  }
 
  private:
   std::array<std::unique_ptr<PointRun[]>, 2> data_;
