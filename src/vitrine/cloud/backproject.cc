@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <type_traits>
 
 #include "vitrine/core/error.h"
@@ -116,7 +117,7 @@ DepthBackprojector::DepthBackprojector(const cv::Mat& depth, const cv::Mat& colo
   inv_fy_ = static_cast<float>(1.0 / camera.fy);
   cx_ = static_cast<float>(camera.cx);
   cy_ = static_cast<float>(camera.cy);
-  zmin_ = static_cast<float>(options.min_depth);
+  zlo_ = std::max(static_cast<float>(options.min_depth), std::numeric_limits<float>::denorm_min());  // z > 0 too
   zmax_ = static_cast<float>(options.max_depth);
   stride_ = options.stride;
   rows_ = (depth_.rows + stride_ - 1) / stride_;
@@ -140,12 +141,9 @@ void DepthBackprojector::KeepRow(int r, std::vector<std::uint8_t>& keep) const {
   const float* z_row = depth_.ptr<float>(v);
   const std::uint8_t* m_row = mask_.empty() ? nullptr : mask_.ptr<std::uint8_t>(v);
   std::uint8_t* k = keep.data();
-  const float zmin = zmin_, zmax = zmax_;
+  const float zlo = zlo_, zmax = zmax_;
   WithColumnStep(stride_, [&](auto step) {
-    for (int i = 0; i < n; ++i) {
-      const float z = z_row[i * step];
-      k[i] = static_cast<std::uint8_t>((z >= zmin) & (z <= zmax) & (z > 0));  // also rejects NaN
-    }
+    for (int i = 0; i < n; ++i) k[i] = static_cast<std::uint8_t>(KeepsDepth(z_row[i * step], zlo, zmax));
     if (m_row) {
       for (int i = 0; i < n; ++i) k[i] &= static_cast<std::uint8_t>(m_row[i * step] != 0);
     }

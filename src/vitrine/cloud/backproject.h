@@ -4,9 +4,7 @@
 // Units: depth has the unit of the baseline (metres when the calibration's T is in
 // metres). Pixel (u, v) is the pixel centre at integer coordinates (OpenCV convention).
 #include <Eigen/Geometry>
-#include <algorithm>
 #include <cstdint>
-#include <limits>
 #include <opencv2/core.hpp>
 #include <vector>
 
@@ -70,7 +68,12 @@ class DepthBackprojector {
   cv::Mat depth_, color_, mask_;
   Eigen::Matrix3f R_;
   Eigen::Vector3f t_;
-  float inv_fx_, inv_fy_, cx_, cy_, zmin_, zmax_;
+  // Whether depth z is kept: in [zlo, zmax] with zlo > 0 (two comparisons, false for NaN).
+  // Static, with the bounds passed in: the callers' byte stores would otherwise make the
+  // compiler reload members in their loops.
+  static bool KeepsDepth(float z, float zlo, float zmax) { return (z >= zlo) & (z <= zmax); }
+
+  float inv_fx_, inv_fy_, cx_, cy_, zlo_, zmax_;
   int stride_, rows_;
 };
 
@@ -87,13 +90,12 @@ void DepthBackprojector::ForEachKept(int r, Fn&& fn) const {
   const Eigen::Vector3f rs = R_.col(0) * (static_cast<float>(step) * inv_fx_);
   const F4 ray0 = {r0.x(), r0.y(), r0.z(), 0.0f}, ray_step = {rs.x(), rs.y(), rs.z(), 0.0f};
   const F4 origin = {t_.x(), t_.y(), t_.z(), 1.0f};
-  // Kept depths: z in [zlo, zmax] with zlo > 0 (two comparisons, false for NaN).
-  const float zlo = std::max(zmin_, std::numeric_limits<float>::denorm_min()), zmax = zmax_;
+  const float zlo = zlo_, zmax = zmax_;
   // The last pixel of a row is read byte by byte (a 4-byte read could pass the image's end).
   const int whole_reads = channels == 4 ? n : n - 1;
   for (int i = 0; i < n; ++i) {
     const float z = z_row[i * step];
-    if (!((z >= zlo) & (z <= zmax))) continue;
+    if (!KeepsDepth(z, zlo, zmax)) continue;
     if (m_row && !m_row[i * step]) continue;
     const F4 p = (ray0 + static_cast<float>(i) * ray_step) * z + origin;
     F4 c = {0.0f, 0.0f, 0.0f, 0.0f};

@@ -613,141 +613,140 @@ __attribute__((always_inline)) inline void NormalsChunk(const NormalsJob& job, i
   // Runs of a column share one candidate set: shorter runs gather more often but scan
   // fewer candidates per point.
   constexpr double kRunH = 0.6;
-  constexpr bool avx2 = kAvx2;
-    std::vector<ColumnGrid::Range> ranges;
-    std::vector<ColumnGrid::ColumnCursor> columns, outer_columns;
-    Candidates inner, outer;
-    std::vector<float> d2;
-    Selected sel_pts;
-    std::vector<std::uint64_t> near, band;  // (float bits of d^2) << 32 | sorted index: integer order = distance order
-    // Squared distance to the max_nn-th neighbour of the last point; the first guess is a
-    // plane sampled at a quarter of the radius.
-    float expect2 = static_cast<float>(r2 * 0.4);
-    for (int col = begin; col < end; ++col) {
-      // Points of the column in runs of at most `cell` in z share their candidate sets.
-      const std::uint32_t cb = grid.ColumnBegin(col), ce = grid.ColumnEnd(col);
-      grid.ColumnsNear(col, options.radius * kWiden, columns);
-      outer_columns = columns;
-      for (std::uint32_t rb = cb; rb < ce;) {
-        std::uint32_t re = rb + 1;
-        while (re < ce && Z[re] - Z[rb] <= static_cast<float>(cell * kRunH)) ++re;
-        Eigen::Vector3f lo(X[rb], Y[rb], Z[rb]), hi = lo;
-        for (std::uint32_t k = rb + 1; k < re; ++k) {
-          lo = lo.cwiseMin(Eigen::Vector3f(X[k], Y[k], Z[k]));
-          hi = hi.cwiseMax(Eigen::Vector3f(X[k], Y[k], Z[k]));
-        }
-        const double gather = std::min(options.radius, kGatherMargin * std::sqrt(static_cast<double>(expect2)));
-        const bool gather_all = gather >= options.radius;
-        grid.RangesNear(lo, hi, gather * kWiden, columns, ranges);
-        inner.Gather(X, Y, Z, ranges);
-        bool have_outer = false;
-        for (std::uint32_t k = rb; k < re; ++k) {
-          const float px = X[k], py = Y[k], pz = Z[k];
-          const Candidates* cand = &inner;
-          // Float distances pick the candidates with a bound widened by a few float ulps;
-          // Open3D's double distance decides.
-          float limit = static_cast<float>(gather * gather * (1 + 1e-5));
-          std::size_t kept = 0;
-          std::uint64_t sure_below = 0;
-          for (int level = 0;; ++level) {
-            if (d2.size() < cand->size + 8) d2.resize(cand->size + 8);
-            // Distances, and how many fall within a ladder of bounds just around the last
-            // point's max_nn-th distance: the smallest bound holding max_nn points leaves few
-            // candidates beyond max_nn to drop. The last bound is the limit itself.
-            float bound[kLadderSteps];
-            constexpr float kAround[kLadderSteps - 1] = {0.90f * 0.90f, 0.96f * 0.96f, 1.02f * 1.02f, 1.08f * 1.08f, 1.16f * 1.16f};
-            for (int b = 0; b < kLadderSteps - 1; ++b) bound[b] = std::min(limit, expect2 * kAround[b]);
-            bound[kLadderSteps - 1] = limit;
-            std::uint32_t within[kLadderSteps];
-            if (avx2) {
-#ifdef VITRINE_CLOUD_X86
-              LadderDistancesAvx2(*cand, px, py, pz, bound, d2.data(), within);
-#endif
-            } else {
-              LadderDistancesScalar(*cand, px, py, pz, bound, d2.data(), within);
-            }
-            int step = 0;
-            while (step < kLadderSteps - 1 && within[step] < max_nn) ++step;
-            if (level == 0 && !gather_all && within[kLadderSteps - 1] < max_nn) {  // not enough close points
-              if (!have_outer) {
-                grid.RangesNear(lo, hi, options.radius * kWiden, outer_columns, ranges);
-                outer.Gather(X, Y, Z, ranges);
-                have_outer = true;
-              }
-              cand = &outer;
-              limit = static_cast<float>(r2 * (1 + 1e-5));
-              continue;
-            }
-            // bound[last] == limit; a smaller step already holding max_nn points (or the
-            // last one) decides which candidates are selected from.
-            sel_pts.Reserve(cand->size + 8);
-            if (avx2) {
-#ifdef VITRINE_CLOUD_X86
-              kept = SelectCompactAvx2(*cand, d2.data(), bound[step], sel_pts);
-              std::fill_n(sel_pts.x.begin() + static_cast<std::ptrdiff_t>(kept), 4, std::numeric_limits<float>::infinity());
-#endif
-            } else {
-              kept = SelectCompactScalar(*cand, d2.data(), bound[step], sel_pts);
-            }
-            if (step > 0) sure_below = static_cast<std::uint64_t>(std::bit_cast<std::uint32_t>(bound[step - 1])) << 32;
-            break;
-          }
-          // Keys below the ladder step under the chosen one are nearer than every other key
-          // and need no ordering; only the band between the two steps is selected from.
-          if (near.size() < kept + 8) {
-            near.resize(kept + 8);
-            band.resize(kept + 8);
-          }
-          std::size_t n_near = 0, n_band = 0;
-          if (avx2) {
-#ifdef VITRINE_CLOUD_X86
-            KeysAvx2(sel_pts, kept, px, py, pz, r2, sure_below, near.data(), band.data(), n_near, n_band);
-#endif
-          } else {
-            KeysScalar(sel_pts, kept, px, py, pz, r2, sure_below, near.data(), band.data(), n_near, n_band);
-          }
-          if (n_near >= max_nn) {
-            n_near = KeepNearest(near.data(), n_near, max_nn);
-          } else {
-            n_band = KeepNearest(band.data(), n_band, max_nn - n_near);
-            std::copy_n(band.begin(), n_band, near.begin() + static_cast<std::ptrdiff_t>(n_near));
-            n_near += n_band;
-          }
-          if (n_near < 3) continue;  // Open3D: identity covariance, normal (0, 0, 1); max_nn >= 3
-          // Covariance from raw moments in double, as Open3D's ComputeCovariance.
-          double m[9];
-          std::uint32_t far_hi;
-          if (avx2) {
-#ifdef VITRINE_CLOUD_X86
-            std::fill_n(near.begin() + static_cast<std::ptrdiff_t>(n_near), 4, std::uint64_t{grid.sentinel()});
-            far_hi = MomentsAvx2(near.data(), n_near, X, Y, Z, m);
-#endif
-          } else {
-            far_hi = MomentsScalar(near.data(), n_near, X, Y, Z, m);
-          }
-          // The max_nn-th distance, for the next point's bounds.
-          if (n_near == max_nn) expect2 = std::bit_cast<float>(far_hi);
-          const double inv_n = 1.0 / static_cast<double>(n_near);
-          for (double& v : m) v *= inv_n;
-          Eigen::Matrix3d cov;
-          cov(0, 0) = m[3] - m[0] * m[0];
-          cov(1, 1) = m[6] - m[1] * m[1];
-          cov(2, 2) = m[8] - m[2] * m[2];
-          cov(0, 1) = cov(1, 0) = m[4] - m[0] * m[1];
-          cov(0, 2) = cov(2, 0) = m[5] - m[0] * m[2];
-          cov(1, 2) = cov(2, 1) = m[7] - m[1] * m[2];
-          Eigen::Vector3d nrm = SmallestEigenvector(cov);
-          if (!nrm.allFinite() || nrm.norm() == 0) continue;
-          nrm.normalize();
-          if (options.orient_towards &&
-              nrm.dot(options.orient_towards->cast<double>() - Eigen::Vector3d(px, py, pz)) < 0) {
-            nrm = -nrm;
-          }
-          normals[grid.id(k)] = nrm.cast<float>();
-        }
-        rb = re;
+  std::vector<ColumnGrid::Range> ranges;
+  std::vector<ColumnGrid::ColumnCursor> columns, outer_columns;
+  Candidates inner, outer;
+  std::vector<float> d2;
+  Selected sel_pts;
+  std::vector<std::uint64_t> near, band;  // (float bits of d^2) << 32 | sorted index: integer order = distance order
+  // Squared distance to the max_nn-th neighbour of the last point; the first guess is a
+  // plane sampled at a quarter of the radius.
+  float expect2 = static_cast<float>(r2 * 0.4);
+  for (int col = begin; col < end; ++col) {
+    // Points of the column in runs of at most `cell` in z share their candidate sets.
+    const std::uint32_t cb = grid.ColumnBegin(col), ce = grid.ColumnEnd(col);
+    grid.ColumnsNear(col, options.radius * kWiden, columns);
+    outer_columns = columns;
+    for (std::uint32_t rb = cb; rb < ce;) {
+      std::uint32_t re = rb + 1;
+      while (re < ce && Z[re] - Z[rb] <= static_cast<float>(cell * kRunH)) ++re;
+      Eigen::Vector3f lo(X[rb], Y[rb], Z[rb]), hi = lo;
+      for (std::uint32_t k = rb + 1; k < re; ++k) {
+        lo = lo.cwiseMin(Eigen::Vector3f(X[k], Y[k], Z[k]));
+        hi = hi.cwiseMax(Eigen::Vector3f(X[k], Y[k], Z[k]));
       }
+      const double gather = std::min(options.radius, kGatherMargin * std::sqrt(static_cast<double>(expect2)));
+      const bool gather_all = gather >= options.radius;
+      grid.RangesNear(lo, hi, gather * kWiden, columns, ranges);
+      inner.Gather(X, Y, Z, ranges);
+      bool have_outer = false;
+      for (std::uint32_t k = rb; k < re; ++k) {
+        const float px = X[k], py = Y[k], pz = Z[k];
+        const Candidates* cand = &inner;
+        // Float distances pick the candidates with a bound widened by a few float ulps;
+        // Open3D's double distance decides.
+        float limit = static_cast<float>(gather * gather * (1 + 1e-5));
+        std::size_t kept = 0;
+        std::uint64_t sure_below = 0;
+        for (int level = 0;; ++level) {
+          if (d2.size() < cand->size + 8) d2.resize(cand->size + 8);
+          // Distances, and how many fall within a ladder of bounds just around the last
+          // point's max_nn-th distance: the smallest bound holding max_nn points leaves few
+          // candidates beyond max_nn to drop. The last bound is the limit itself.
+          float bound[kLadderSteps];
+          constexpr float kAround[kLadderSteps - 1] = {0.90f * 0.90f, 0.96f * 0.96f, 1.02f * 1.02f, 1.08f * 1.08f, 1.16f * 1.16f};
+          for (int b = 0; b < kLadderSteps - 1; ++b) bound[b] = std::min(limit, expect2 * kAround[b]);
+          bound[kLadderSteps - 1] = limit;
+          std::uint32_t within[kLadderSteps];
+          if constexpr (kAvx2) {
+#ifdef VITRINE_CLOUD_X86
+            LadderDistancesAvx2(*cand, px, py, pz, bound, d2.data(), within);
+#endif
+          } else {
+            LadderDistancesScalar(*cand, px, py, pz, bound, d2.data(), within);
+          }
+          int step = 0;
+          while (step < kLadderSteps - 1 && within[step] < max_nn) ++step;
+          if (level == 0 && !gather_all && within[kLadderSteps - 1] < max_nn) {  // not enough close points
+            if (!have_outer) {
+              grid.RangesNear(lo, hi, options.radius * kWiden, outer_columns, ranges);
+              outer.Gather(X, Y, Z, ranges);
+              have_outer = true;
+            }
+            cand = &outer;
+            limit = static_cast<float>(r2 * (1 + 1e-5));
+            continue;
+          }
+          // bound[last] == limit; a smaller step already holding max_nn points (or the
+          // last one) decides which candidates are selected from.
+          sel_pts.Reserve(cand->size + 8);
+          if constexpr (kAvx2) {
+#ifdef VITRINE_CLOUD_X86
+            kept = SelectCompactAvx2(*cand, d2.data(), bound[step], sel_pts);
+            std::fill_n(sel_pts.x.begin() + static_cast<std::ptrdiff_t>(kept), 4, std::numeric_limits<float>::infinity());
+#endif
+          } else {
+            kept = SelectCompactScalar(*cand, d2.data(), bound[step], sel_pts);
+          }
+          if (step > 0) sure_below = static_cast<std::uint64_t>(std::bit_cast<std::uint32_t>(bound[step - 1])) << 32;
+          break;
+        }
+        // Keys below the ladder step under the chosen one are nearer than every other key
+        // and need no ordering; only the band between the two steps is selected from.
+        if (near.size() < kept + 8) {
+          near.resize(kept + 8);
+          band.resize(kept + 8);
+        }
+        std::size_t n_near = 0, n_band = 0;
+        if constexpr (kAvx2) {
+#ifdef VITRINE_CLOUD_X86
+          KeysAvx2(sel_pts, kept, px, py, pz, r2, sure_below, near.data(), band.data(), n_near, n_band);
+#endif
+        } else {
+          KeysScalar(sel_pts, kept, px, py, pz, r2, sure_below, near.data(), band.data(), n_near, n_band);
+        }
+        if (n_near >= max_nn) {
+          n_near = KeepNearest(near.data(), n_near, max_nn);
+        } else {
+          n_band = KeepNearest(band.data(), n_band, max_nn - n_near);
+          std::copy_n(band.begin(), n_band, near.begin() + static_cast<std::ptrdiff_t>(n_near));
+          n_near += n_band;
+        }
+        if (n_near < 3) continue;  // Open3D: identity covariance, normal (0, 0, 1); max_nn >= 3
+        // Covariance from raw moments in double, as Open3D's ComputeCovariance.
+        double m[9];
+        std::uint32_t far_hi;
+        if constexpr (kAvx2) {
+#ifdef VITRINE_CLOUD_X86
+          std::fill_n(near.begin() + static_cast<std::ptrdiff_t>(n_near), 4, std::uint64_t{grid.sentinel()});
+          far_hi = MomentsAvx2(near.data(), n_near, X, Y, Z, m);
+#endif
+        } else {
+          far_hi = MomentsScalar(near.data(), n_near, X, Y, Z, m);
+        }
+        // The max_nn-th distance, for the next point's bounds.
+        if (n_near == max_nn) expect2 = std::bit_cast<float>(far_hi);
+        const double inv_n = 1.0 / static_cast<double>(n_near);
+        for (double& v : m) v *= inv_n;
+        Eigen::Matrix3d cov;
+        cov(0, 0) = m[3] - m[0] * m[0];
+        cov(1, 1) = m[6] - m[1] * m[1];
+        cov(2, 2) = m[8] - m[2] * m[2];
+        cov(0, 1) = cov(1, 0) = m[4] - m[0] * m[1];
+        cov(0, 2) = cov(2, 0) = m[5] - m[0] * m[2];
+        cov(1, 2) = cov(2, 1) = m[7] - m[1] * m[2];
+        Eigen::Vector3d nrm = SmallestEigenvector(cov);
+        if (!nrm.allFinite() || nrm.norm() == 0) continue;
+        nrm.normalize();
+        if (options.orient_towards &&
+            nrm.dot(options.orient_towards->cast<double>() - Eigen::Vector3d(px, py, pz)) < 0) {
+          nrm = -nrm;
+        }
+        normals[grid.id(k)] = nrm.cast<float>();
+      }
+      rb = re;
     }
+  }
 }
 
 void NormalsChunkPlain(const NormalsJob& job, int begin, int end) { NormalsChunk<false>(job, begin, end); }
@@ -756,7 +755,6 @@ __attribute__((target("avx2"))) void NormalsChunkAvx2(const NormalsJob& job, int
 #endif
 
 }  // namespace
-
 
 std::vector<Eigen::Vector3f> EstimateNormals(const PointCloud& cloud, const NormalOptions& options) {
   options.Check();

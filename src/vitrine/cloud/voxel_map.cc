@@ -21,12 +21,6 @@
 namespace vitrine::cloud {
 namespace {
 
-// floor() for |x| < 2^31 without a libm call (no SSE4.1 rounding in the baseline build).
-inline int FloorInt(float x) {
-  const int i = static_cast<int>(x);
-  return i - (static_cast<float>(i) > x);
-}
-
 using simd::AllSet;
 using simd::F4;
 using simd::FloorI4;
@@ -54,7 +48,7 @@ static_assert(kBlockVoxels == 64, "one 64-bit occupancy mask per block");
 struct Voxel {
   static constexpr float kUnit = 65536.0f;  // mean position, in 1/kUnit of the voxel edge
   std::array<std::uint16_t, 3> mean;  // centroid within the voxel (running mean)
-  std::uint16_t n;                    // points the means stand for (capped, see InsertRuns)
+  std::uint16_t n;                    // points the means stand for (capped, see InsertPart)
   std::array<std::uint16_t, 3> rgb;   // mean colour, 8.8 fixed point
   std::uint8_t hits, misses;          // frames that saw a point in / through the voxel
 };
@@ -252,16 +246,17 @@ class RunBuffer {
   std::array<std::size_t, 2> segment_end_{0, 0};
 };
 
-// State for PrepareRuns, one per thread and map: a direct-mapped table from voxel to its
-// summed run in the band (emptied through the runs it points to; a voxel that loses its
-// slot to another just starts a second run, which InsertRuns adds the same), and the map's
-// block ids seen during the frame.
+// State for PrepareRuns, one per parallel chunk of bands and map: a direct-mapped table
+// from voxel to its summed run in the band (emptied through the runs it points to; a voxel
+// that loses its slot to another just starts a second run, which InsertPart adds the
+// same), and the map's block ids seen in the chunk's bands (valid for the frame: the map
+// does not change while the bands run).
 class RunMerger {
  public:
   static constexpr int kBits = 13;
   static constexpr std::size_t kSlots = std::size_t{1} << kBits;
   RunMerger() : slot(kSlots, 0) {}
-  static std::size_t SlotOf(I4 cell) {
+  static std::size_t TableSlot(I4 cell) {
     const std::uint32_t h = static_cast<std::uint32_t>(cell[0]) * 0x8DA6B343u ^ static_cast<std::uint32_t>(cell[1]) * 0xD8163841u ^
                             static_cast<std::uint32_t>(cell[2]) * 0xCB1AB31Fu;
     return h >> (32 - kBits);
@@ -315,7 +310,7 @@ class RunWriter {
   const F4 scale_;
 };
 
-// The half of the blocks a block belongs to (see InsertRuns): every 4 blocks alternate,
+// The half of the blocks a block belongs to (see InsertPart): every 4 blocks alternate,
 // so headers sharing a cache line share the half.
 inline int HalfOf(std::uint32_t block) { return static_cast<int>((block >> 2) & 1); }
 
@@ -450,7 +445,7 @@ void VoxelMap::PrepareRuns(RunBuffer& runs, RunMerger& merger) const {
   std::uint32_t* const slot = merger.slot.data();
   for (std::size_t i = 0; i < n_raw; ++i) {
     const PointRun& r = raw[i];
-    const std::size_t h = RunMerger::SlotOf(r.cell);
+    const std::size_t h = RunMerger::TableSlot(r.cell);
     const std::uint32_t e = slot[h];
     // (Where the slot is empty, j is 0, not n: the load then does not wait on the loop's
     // previous step.)
@@ -465,7 +460,7 @@ void VoxelMap::PrepareRuns(RunBuffer& runs, RunMerger& merger) const {
     slot[h] = static_cast<std::uint32_t>(k + 1);
     n += !hit;
   }
-  for (std::size_t j = 0; j < n; ++j) slot[RunMerger::SlotOf(merged[j].cell)] = 0;
+  for (std::size_t j = 0; j < n; ++j) slot[RunMerger::TableSlot(merged[j].cell)] = 0;
   // Each voxel's block, then the runs in three segments by the block's half (missing
   // last), keeping their order within each.
   std::uint32_t* const ids = runs.spare_block();
@@ -495,8 +490,10 @@ void VoxelMap::InsertRuns(std::vector<RunBuffer>& lists, int threads) {
   ParallelFor(2, threads, [&](int begin, int end) {
     for (int part = begin; part < end; ++part) added[part] = InsertPart(lists, part);
   });
-  impl_->voxels += added[0] + added[1];
+  EndInsert(added[0] + added[1]);
 }
+
+void VoxelMap::EndInsert(std::size_t added) { impl_->voxels += added; }
 
 void VoxelMap::BeginInsert(std::vector<RunBuffer>& lists) {
   Impl& im = *impl_;
@@ -518,7 +515,6 @@ std::size_t VoxelMap::InsertPart(const std::vector<RunBuffer>& lists, int part) 
   const float inv_voxel = static_cast<float>(1.0 / options_.voxel_size);
   Impl& im = *impl_;
   const std::uint32_t frame = im.frame;
-  // Adds a run to its voxel.
   // Adds a run to its voxel; returns 1 when the voxel is new. (Captures by value: the
   // voxels' byte stores could alias anything reached through a reference.)
   const BlockStore::View blocks = im.blocks.view();
@@ -910,7 +906,7 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
     t0 = t1;
   };
   // A lap of a loop over both maps, shared between them by their thread time.
-  auto SplitLap = [&t0](double local_time, double global_time, double& local_into, double& global_into) {
+  auto split_lap = [&t0](double local_time, double global_time, double& local_into, double& global_into) {
     const auto t1 = Clock::now();
     const double loop = std::chrono::duration<double>(t1 - t0).count(), all = local_time + global_time;
     local_into += all > 0 ? loop * local_time / all : loop;
@@ -985,9 +981,9 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
       part_seconds[part] = std::chrono::duration<double>(Clock::now() - start).count();
     }
   });
-  local_.impl_->voxels += added[0] + added[1];
-  global_.impl_->voxels += added[2] + added[3];
-  SplitLap(part_seconds[0] + part_seconds[1], part_seconds[2] + part_seconds[3], sec.insert_local, sec.insert_global);
+  local_.EndInsert(added[0] + added[1]);
+  global_.EndInsert(added[2] + added[3]);
+  split_lap(part_seconds[0] + part_seconds[1], part_seconds[2] + part_seconds[3], sec.insert_local, sec.insert_global);
   // Then free space, testing only voxels this frame did not hit: the frame does not see
   // through what it sees, and what it sees is most of what is in view. Both maps in one
   // parallel loop over their blocks.
@@ -1011,7 +1007,7 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
       if (end > nl) timed(1, [&] { global_test.Test(std::max(begin, nl) - nl, end - nl); });
     }, 512);
     stats_.removed_free += local_test.Finish() + global_test.Finish();
-    SplitLap(static_cast<double>(nanoseconds[0]), static_cast<double>(nanoseconds[1]), sec.carve_local, sec.carve_global);
+    split_lap(static_cast<double>(nanoseconds[0]), static_cast<double>(nanoseconds[1]), sec.carve_local, sec.carve_global);
   }
   ++stats_.frames;
   const Eigen::Isometry3d delta = keyframe_.inverse() * world_from_camera;

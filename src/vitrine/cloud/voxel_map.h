@@ -95,11 +95,12 @@ class VoxelMap {
   // changed), in order, as the points of one frame; up to `threads` threads (0: all).
   void InsertRuns(std::vector<detail::RunBuffer>& lists, int threads);
   // InsertRuns in steps, so that several maps can share one parallel loop: BeginInsert
-  // (one thread) starts the frame and makes missing blocks; then InsertPart for parts 0
-  // and 1 (side by side, each owns half of the blocks) returns the voxels it added, which
-  // the caller adds to impl_->voxels.
+  // (one thread) starts the frame and makes missing blocks; InsertPart for parts 0 and 1
+  // (side by side, each owns half of the blocks) returns the voxels it added; EndInsert
+  // takes their sum.
   void BeginInsert(std::vector<detail::RunBuffer>& lists);
   std::size_t InsertPart(const std::vector<detail::RunBuffer>& lists, int part);
+  void EndInsert(std::size_t added_voxels);
 
   class FreeSpaceTest;  // CarveFreeSpace in pieces, for several maps in one parallel loop
 
