@@ -12,6 +12,8 @@
 #include <cmath>
 #include <limits>
 
+#include <opencv2/imgproc.hpp>
+
 #include "vitrine/cloud/backproject.h"
 #include "vitrine/cloud/simd4.h"
 #include "vitrine/cloud/spatial_hash.h"
@@ -649,7 +651,11 @@ class VoxelMap::FreeSpaceTest {
  public:
   FreeSpaceTest(VoxelMap& map, const PooledDepth& pooled, const PinholeCamera& camera,
                 const Eigen::Isometry3d& world_from_camera, bool after_insert)
-      : im_(*map.impl_), pooled_(pooled), after_insert_(after_insert) {
+      : im_(*map.impl_), after_insert_(after_insert) {
+    // Each pooled sample becomes the nearest of its 3 x 3 neighbours: a voxel is tested at
+    // its cell's centre, and the cell's footprint (up to ~1 pooled pixel either side at
+    // 1 m) must lie wholly over depth beyond it.
+    if (!pooled.nearest.empty()) cv::erode(pooled.nearest, nearest_, cv::Mat());
     const VoxelMapOptions& o = map.options_;
     const int w = pooled.window;
     pw_ = pooled.nearest.cols, ph_ = pooled.nearest.rows;
@@ -696,7 +702,7 @@ class VoxelMap::FreeSpaceTest {
   bool MayBeSeenThrough(const BlockHeader& b) const;
 
   Impl& im_;
-  const PooledDepth& pooled_;
+  cv::Mat nearest_;  // the pooled depth, nearest over 3 x 3 pooled pixels
   bool after_insert_;
   int pw_, ph_, blocks_;
   Eigen::Matrix3f R_;
@@ -722,9 +728,9 @@ bool VoxelMap::FreeSpaceTest::MayBeSeenThrough(const BlockHeader& b) const {
   for (const auto& n : planes_) outside |= n.dot(centre) < -block_radius_;
   if (outside) return false;
   // No voxel of the block can be seen through when no depth in the footprint of its
-  // used cells lies beyond their nearest point by the margin: true of every block on
-  // the observed surface, which is most of a static map. (Centroids lie in their
-  // cells; the box of the used cells projects inside its corners' bounding rectangle.)
+  // used cells lies beyond their nearest point by the margin and half a cell's diagonal
+  // (Test's least gap): true of every block on the observed surface, which is most of a
+  // static map. (The box of the used cells projects inside its corners' bounding rectangle.)
   const CellBox box = UsedCellBox(test);
   const Eigen::Vector3f c0 = R * ((b.origin + box.lo).cast<float>() * vs) + t_;
   const Eigen::Vector3f ex = R.col(0) * (vs * static_cast<float>(box.hi.x() - box.lo.x())),
@@ -749,70 +755,56 @@ bool VoxelMap::FreeSpaceTest::MayBeSeenThrough(const BlockHeader& b) const {
     if ((u1 - u0 + 1) * (v1 - v0 + 1) <= 64) {
       float far = 0;
       for (int v = v0; v <= v1; ++v) {
-        const float* row = pooled_.nearest.ptr<float>(v);
+        const float* row = nearest_.ptr<float>(v);
         for (int u = u0; u <= u1; ++u) far = std::max(far, row[u]);
       }
-      if (far <= zmin + margin_) return false;
+      if (far <= zmin + margin_ + vs * 0.8661f) return false;
     }
   }
   return true;
 }
 
 void VoxelMap::FreeSpaceTest::Test(int begin, int end) {
-  // In sub-chunks: first the blocks to test are listed, then their voxels are tested
-  // with the voxels of a few blocks ahead prefetched (their loads were the cost: a
-  // frame's test visits ~10^5 voxels spread over the map).
+  // The voxels are tested at their cells' centres, so only the block headers are read
+  // until a voxel is found free (~1 in 50 of those tested): loading the voxels' centroids
+  // was most of the test's time (a frame tests ~10^5 voxels spread over the map). The
+  // depth must then lie beyond the cell's far side (centre + half its diagonal), where
+  // the centroid may be, by the tolerance.
   constexpr int kSub = 256;
   int tested[kSub];
   // Local copies for the voxel loop: its byte stores could alias the members, which
   // would then be reloaded for every voxel.
   const Eigen::Matrix3f Rv = R_ * vs_;  // camera-frame offsets of one voxel edge along x, y, z
-  const Eigen::Vector3f tc = t_;
+  const Eigen::Vector3f centre0 = Rv * Eigen::Vector3f::Constant(0.5f) + t_;  // voxel 0's centre, block origin 0
   const float fxc = fx_, fyc = fy_, cxc = cx_, cyc = cy_, Wc = W_, Hc = H_, margin_c = margin_, sigmas_c = sigmas_;
+  const float half_diagonal = vs_ * 0.8661f;
   const float ratio = miss_ratio_;
   const int cap = max_count_, min_m = min_misses_;
-  const float* const depth = pooled_.nearest.ptr<float>(0);
-  const std::size_t depth_step = pooled_.nearest.step1();
+  const float* const depth = nearest_.ptr<float>(0);
+  const std::size_t depth_step = nearest_.step1();
   const BlockStore::View blocks = im_.blocks.view();
   std::uint64_t* const removal = remove_.data();
+  // Camera-frame x, y, z of the four voxel centres of a line (x = 0..3 in the block),
+  // from the line's first.
+  const F4 dx = Rv(0, 0) * kLaneX, dy = Rv(1, 0) * kLaneX, dz = Rv(2, 0) * kLaneX;
   for (int s0 = begin; s0 < end; s0 += kSub) {
     int count = 0;
     for (int bi = s0; bi < std::min(end, s0 + kSub); ++bi) {
       if (MayBeSeenThrough(blocks.header(bi))) tested[count++] = bi;
     }
-    auto prefetch = [&](int k) {  // the cache lines (4 voxels each) holding used voxels
-      if (k >= count) return;
-      const Voxel* voxel = blocks.voxels(tested[k]);
-      const std::uint64_t used = Candidates(blocks.header(tested[k]));
-      for (int line = 0; line < kBlockVoxels / 4; ++line) {
-        if ((used >> (4 * line)) & 0xF) __builtin_prefetch(voxel + 4 * line);
-      }
-    };
-    constexpr int kAhead = 3;  // blocks
-    for (int k = 0; k < kAhead; ++k) prefetch(k);
     for (int k = 0; k < count; ++k) {
-      prefetch(k + kAhead);
       const int bi = tested[k];
-      Voxel* const voxel = blocks.voxels(bi);
       const BlockHeader& header = blocks.header(bi);
-      const Eigen::Vector3f p0 = Rv * header.origin.cast<float>() + tc;
+      const Eigen::Vector3f p0 = Rv * header.origin.cast<float>() + centre0;
       const std::uint64_t test = Candidates(header);
-      // Four voxels at a time: the four of a cache line (x = 0..3 in the block).
+      // Four voxels at a time: the four of a line x = 0..3 of the block.
       for (int line = 0; line < kBlockVoxels / 4; ++line) {
         const int bits = static_cast<int>((test >> (4 * line)) & 0xF);
         if (bits == 0) continue;
-        const Voxel* q = voxel + 4 * line;
-        auto mean = [q](int axis) {
-          return F4{static_cast<float>(q[0].mean[axis]), static_cast<float>(q[1].mean[axis]),
-                    static_cast<float>(q[2].mean[axis]), static_cast<float>(q[3].mean[axis])};
-        };
-        // The centroids, from the block's corner, in the camera frame.
-        const F4 lx = kLaneX + mean(0) * (1.0f / Voxel::kUnit);
-        const F4 ly = static_cast<float>(line & kBlockMask) + mean(1) * (1.0f / Voxel::kUnit);
-        const F4 lz = static_cast<float>(line >> kBlockShift) + mean(2) * (1.0f / Voxel::kUnit);
-        const F4 px = p0.x() + Rv(0, 0) * lx + Rv(0, 1) * ly + Rv(0, 2) * lz;
-        const F4 py = p0.y() + Rv(1, 0) * lx + Rv(1, 1) * ly + Rv(1, 2) * lz;
-        const F4 pz = p0.z() + Rv(2, 0) * lx + Rv(2, 1) * ly + Rv(2, 2) * lz;
+        const float ly = static_cast<float>(line & kBlockMask), lz = static_cast<float>(line >> kBlockShift);
+        const F4 px = (p0.x() + Rv(0, 1) * ly + Rv(0, 2) * lz) + dx;
+        const F4 py = (p0.y() + Rv(1, 1) * ly + Rv(1, 2) * lz) + dy;
+        const F4 pz = (p0.z() + Rv(2, 1) * ly + Rv(2, 2) * lz) + dz;
         const F4 inv_z = 1.0f / pz;
         const F4 fu = fxc * px * inv_z + cxc, fv = fyc * py * inv_z + cyc;
         const I4 inside = (pz > 0) & (fu >= 0) & (fv >= 0) & (fu < Wc) & (fv < Hc) & ((kLaneBit & bits) != 0);
@@ -821,13 +813,12 @@ void VoxelMap::FreeSpaceTest::Test(int begin, int end) {
         const F4 d = {depth[at[0]], depth[at[1]], depth[at[2]], depth[at[3]]};  // (lanes outside read pixel 0)
         const F4 zq = pz - 0.4f;
         const F4 sigma = 0.0012f + 0.0019f * zq * zq;
-        const F4 tolerance = Max(F4{} + margin_c, sigmas_c * sigma);
+        const F4 tolerance = Max(F4{} + margin_c, sigmas_c * sigma) + half_diagonal;
         // The camera sees past these voxels (where it has depth): free now.
         const int free = LaneBits(inside & (d > 0) & (d > pz + tolerance));
         for (int f = free; f != 0; f &= f - 1) {
-          const int lane = std::countr_zero(static_cast<unsigned>(f));
-          const int slot = 4 * line + lane;
-          Voxel& c = voxel[slot];
+          const int slot = 4 * line + std::countr_zero(static_cast<unsigned>(f));
+          Voxel& c = blocks.voxels(bi)[slot];
           const int misses = c.misses + (c.misses < cap);  // (max_count <= 255)
           c.misses = static_cast<std::uint8_t>(misses);
           if (misses >= min_m && misses > ratio * c.hits) removal[bi] |= 1ull << slot;

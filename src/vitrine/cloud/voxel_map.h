@@ -33,7 +33,8 @@ class RunMerger;  // sums the runs of one voxel in a band, finds their blocks
 struct VoxelMapOptions {
   double voxel_size = 0.01;     // metres
   // A voxel counts as seen free when every depth sample in a small window around its
-  // pixel is farther than the voxel by max(free_margin, noise_sigmas * sigma(z)), with
+  // centre's pixel is farther than the voxel's far side (its centre's depth + half its
+  // diagonal) by max(free_margin, noise_sigmas * sigma(z)), with
   // sigma(z) = 0.0012 + 0.0019 (z - 0.4)^2 m (Kinect-type depth noise, Nguyen et al. 2012).
   double free_margin = 0.05;
   double noise_sigmas = 3.0;

@@ -135,6 +135,57 @@ TEST(VoxelMap, CarvingAfterAnInsertSkipsTheVoxelsItHit) {
   EXPECT_EQ(plain.CarveFreeSpace(depth, Cam(), pose), n);
 }
 
+TEST(VoxelMap, SeenFreeOnlyBeyondTheCellsFarSide) {
+  // One point near the near face of a 2 cm cell centred at z = 1.01 m: the depth must lie
+  // beyond the cell's far side (1.01 + half its diagonal, 1.0273) by the margin, wherever
+  // in the cell the centroid is.
+  VoxelMapOptions opt;
+  opt.voxel_size = 0.02;
+  opt.free_margin = 0.05;
+  opt.noise_sigmas = 0;
+  opt.min_misses = 1;
+  opt.miss_ratio = 0.5;
+  opt.free_window = 1;
+  const Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+  for (const auto& [depth_m, free] : {std::pair{1.07f, false}, std::pair{1.085f, true}}) {
+    VoxelMap map(opt);
+    map.Insert({{0.005f, 0.005f, 1.001f}}, {});
+    const cv::Mat depth(120, 160, CV_32F, cv::Scalar(depth_m));
+    EXPECT_EQ(map.CarveFreeSpace(depth, Cam(), pose), free ? 1u : 0u) << depth_m;
+  }
+}
+
+TEST(VoxelMap, CellsAtASilhouetteAreNotSeenThroughWhileTheObjectIsThere) {
+  // A square patch at 1 m before a wall at 2 m, seen straight on. Its border cells stick
+  // out past its edge (their centres project onto the wall): the test's window around a
+  // cell's pixel must still see the patch, so nothing is carved while it is in view; once
+  // it is gone, all of it is.
+  VoxelMapOptions opt;
+  opt.voxel_size = 0.02;
+  opt.min_misses = 1;
+  opt.miss_ratio = 0.5;
+  opt.free_window = 2;
+  std::vector<Eigen::Vector3f> patch;
+  for (int i = -50; i <= 50; ++i) {
+    for (int j = -50; j <= 50; ++j) patch.emplace_back(0.00202f * i, 0.00202f * j, 1.0f);
+  }
+  const PinholeCamera cam = Cam();
+  cv::Mat with_patch(120, 160, CV_32F, cv::Scalar(2.0f));
+  for (int v = 0; v < 120; ++v) {
+    for (int u = 0; u < 160; ++u) {
+      const double x = (u - cam.cx) / cam.fx, y = (v - cam.cy) / cam.fy;  // at z = 1
+      if (std::abs(x) <= 0.101 && std::abs(y) <= 0.101) with_patch.at<float>(v, u) = 1.0f;
+    }
+  }
+  const Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+  VoxelMap map(opt);
+  map.Insert(patch, {});
+  const std::size_t n = map.size();
+  ASSERT_EQ(n, 12u * 12u);  // cells -0.12 .. 0.12 in x and y
+  EXPECT_EQ(map.CarveFreeSpace(with_patch, cam, pose), 0u);
+  EXPECT_EQ(map.CarveFreeSpace(cv::Mat(120, 160, CV_32F, cv::Scalar(2.0f)), cam, pose), n);
+}
+
 TEST(VoxelMap, KeepWithinGivesMemoryBack) {
   VoxelMap map({.voxel_size = 0.01});
   std::vector<Eigen::Vector3f> pts;
