@@ -10,9 +10,14 @@
 #include <bit>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
+#include <new>
 
 #include <opencv2/imgproc.hpp>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #include "vitrine/cloud/backproject.h"
 #include "vitrine/cloud/simd4.h"
@@ -137,39 +142,59 @@ inline CellBox UsedCellBox(std::uint64_t used) {
   return {{lo(xbits), lo(ybits), lo(zbits)}, {hi(xbits), hi(ybits), hi(zbits)}};
 }
 
-// Block headers in one array, voxels in fixed pages: growing never moves (copies) the
-// voxels already there, and a page's memory is only touched as its blocks fill.
+// Block headers in one array, voxels in fixed pages of 2 MiB: growing never moves
+// (copies) the voxels already there. The pages after the first are aligned and marked for
+// transparent huge pages (Linux), one TLB entry each: a frame's update and free-space
+// test touch ~10^5 voxels spread over the map, and with 4 KiB pages most of those also
+// missed the TLB (the local map's update: -20 %). The first page keeps ordinary pages,
+// touched as its blocks fill, so a small map takes only what it uses.
 class BlockStore {
  public:
-  static constexpr std::size_t kPage = 64;
+  static constexpr std::size_t kPage = 2048;  // blocks
+  static constexpr std::size_t kPageBytes = kPage * sizeof(BlockVoxels);
+  static_assert(kPageBytes == std::size_t{1} << 21, "one huge page per voxel page");
   BlockHeader& header(std::size_t i) { return headers_[i]; }
   const BlockHeader& header(std::size_t i) const { return headers_[i]; }
   Voxel* voxels(std::size_t i) { return pages_[i / kPage][i % kPage].voxel.data(); }
   const Voxel* voxels(std::size_t i) const { return pages_[i / kPage][i % kPage].voxel.data(); }
   std::size_t size() const { return headers_.size(); }
   std::size_t MemoryBytes() const {
-    return headers_.capacity() * sizeof(BlockHeader) + pages_.size() * kPage * sizeof(BlockVoxels) +
-           pages_.capacity() * sizeof(void*);
+    constexpr std::size_t kSmallPage = 4096;
+    const std::size_t voxel_bytes = pages_.size() <= 1
+                                        ? (headers_.size() * sizeof(BlockVoxels) + kSmallPage - 1) / kSmallPage * kSmallPage
+                                        : pages_.size() * kPageBytes;
+    return headers_.capacity() * sizeof(BlockHeader) + voxel_bytes + pages_.capacity() * sizeof(void*);
   }
+  struct PageFree {
+    void operator()(BlockVoxels* p) const { std::free(p); }
+  };
+  using Page = std::unique_ptr<BlockVoxels[], PageFree>;
   // Raw pointers for the hot loops (values captured by them cannot be aliased by their
   // stores, unlike members reached through the store); valid until the store grows.
   struct View {
     BlockHeader* headers;
-    const std::unique_ptr<BlockVoxels[]>* pages;
+    const Page* pages;
     BlockHeader& header(std::size_t i) const { return headers[i]; }
     Voxel* voxels(std::size_t i) const { return pages[i / kPage][i % kPage].voxel.data(); }
   };
   View view() { return {headers_.data(), pages_.data()}; }
   // A new block (header reset); returns its index.
   std::uint32_t Append() {
-    if (headers_.size() == pages_.size() * kPage) pages_.push_back(std::make_unique_for_overwrite<BlockVoxels[]>(kPage));
+    if (headers_.size() == pages_.size() * kPage) {
+      void* page = std::aligned_alloc(kPageBytes, kPageBytes);
+      if (page == nullptr) throw std::bad_alloc();
+#if defined(__linux__)
+      if (!pages_.empty()) madvise(page, kPageBytes, MADV_HUGEPAGE);  // (a hint: without THP, ordinary pages)
+#endif
+      pages_.emplace_back(static_cast<BlockVoxels*>(page));
+    }
     headers_.emplace_back();
     return static_cast<std::uint32_t>(headers_.size() - 1);
   }
 
  private:
   std::vector<BlockHeader> headers_;
-  std::vector<std::unique_ptr<BlockVoxels[]>> pages_;
+  std::vector<Page> pages_;
 };
 
 // Finds a voxel's block through a small direct-mapped cache in front of the hash map:
@@ -448,19 +473,21 @@ void VoxelMap::PrepareRuns(RunBuffer& runs, RunMerger& merger) const {
   for (std::size_t i = 0; i < n_raw; ++i) {
     const PointRun& r = raw[i];
     const std::size_t h = RunMerger::TableSlot(r.cell);
-    const std::uint32_t e = slot[h];
-    // (Where the slot is empty, j is 0, not n: the load then does not wait on the loop's
-    // previous step.)
-    const std::size_t j = e == 0 ? 0 : e - 1;
-    const bool hit = (e != 0) & AllSet(merged[j].cell == r.cell);
-    const std::size_t k = hit ? j : n;
-    const I4 keep = I4{} - static_cast<std::int32_t>(hit);  // a new run's old content (garbage) is masked out
+    const std::size_t e = slot[h];
+    // Masks, not conditions: written with ?: or &&, the compiler made them branches, which
+    // mispredicted on most runs. (Where the slot is empty, j is 0, not n: the load then
+    // does not wait on the loop's previous step.)
+    const std::size_t filled = 0 - static_cast<std::size_t>(e != 0);
+    const std::size_t j = (e - 1) & filled;
+    const std::size_t hit = filled & (0 - static_cast<std::size_t>(AllSet(merged[j].cell == r.cell)));
+    const std::size_t k = n ^ ((n ^ j) & hit);
+    const I4 keep = I4{} + static_cast<std::int32_t>(hit);  // a new run's old content (garbage) is masked out
     PointRun& m = merged[k];
     m.sum = Select(keep, m.sum) + r.sum;
     m.rgb = Select(keep, m.rgb) + r.rgb;
     m.cell = r.cell;
     slot[h] = static_cast<std::uint32_t>(k + 1);
-    n += !hit;
+    n += 1 + hit;  // (hit is 0 or all ones)
   }
   for (std::size_t j = 0; j < n; ++j) slot[RunMerger::TableSlot(merged[j].cell)] = 0;
   // Each voxel's block, then the runs in three segments by the block's half (missing
