@@ -10,14 +10,9 @@
 #include <bit>
 #include <chrono>
 #include <cmath>
-#include <cstdlib>
 #include <limits>
-#include <new>
 
 #include <opencv2/imgproc.hpp>
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
 
 #include "vitrine/cloud/backproject.h"
 #include "vitrine/cloud/simd4.h"
@@ -142,59 +137,39 @@ inline CellBox UsedCellBox(std::uint64_t used) {
   return {{lo(xbits), lo(ybits), lo(zbits)}, {hi(xbits), hi(ybits), hi(zbits)}};
 }
 
-// Block headers in one array, voxels in fixed pages of 2 MiB: growing never moves
-// (copies) the voxels already there. The pages after the first are aligned and marked for
-// transparent huge pages (Linux), one TLB entry each: a frame's update and free-space
-// test touch ~10^5 voxels spread over the map, and with 4 KiB pages most of those also
-// missed the TLB (the local map's update: -20 %). The first page keeps ordinary pages,
-// touched as its blocks fill, so a small map takes only what it uses.
+// Block headers in one array, voxels in fixed pages: growing never moves (copies) the
+// voxels already there, and a page's memory is only touched as its blocks fill.
 class BlockStore {
  public:
-  static constexpr std::size_t kPage = 2048;  // blocks
-  static constexpr std::size_t kPageBytes = kPage * sizeof(BlockVoxels);
-  static_assert(kPageBytes == std::size_t{1} << 21, "one huge page per voxel page");
+  static constexpr std::size_t kPage = 64;
   BlockHeader& header(std::size_t i) { return headers_[i]; }
   const BlockHeader& header(std::size_t i) const { return headers_[i]; }
   Voxel* voxels(std::size_t i) { return pages_[i / kPage][i % kPage].voxel.data(); }
   const Voxel* voxels(std::size_t i) const { return pages_[i / kPage][i % kPage].voxel.data(); }
   std::size_t size() const { return headers_.size(); }
   std::size_t MemoryBytes() const {
-    constexpr std::size_t kSmallPage = 4096;
-    const std::size_t voxel_bytes = pages_.size() <= 1
-                                        ? (headers_.size() * sizeof(BlockVoxels) + kSmallPage - 1) / kSmallPage * kSmallPage
-                                        : pages_.size() * kPageBytes;
-    return headers_.capacity() * sizeof(BlockHeader) + voxel_bytes + pages_.capacity() * sizeof(void*);
+    return headers_.capacity() * sizeof(BlockHeader) + pages_.size() * kPage * sizeof(BlockVoxels) +
+           pages_.capacity() * sizeof(void*);
   }
-  struct PageFree {
-    void operator()(BlockVoxels* p) const { std::free(p); }
-  };
-  using Page = std::unique_ptr<BlockVoxels[], PageFree>;
   // Raw pointers for the hot loops (values captured by them cannot be aliased by their
   // stores, unlike members reached through the store); valid until the store grows.
   struct View {
     BlockHeader* headers;
-    const Page* pages;
+    const std::unique_ptr<BlockVoxels[]>* pages;
     BlockHeader& header(std::size_t i) const { return headers[i]; }
     Voxel* voxels(std::size_t i) const { return pages[i / kPage][i % kPage].voxel.data(); }
   };
   View view() { return {headers_.data(), pages_.data()}; }
   // A new block (header reset); returns its index.
   std::uint32_t Append() {
-    if (headers_.size() == pages_.size() * kPage) {
-      void* page = std::aligned_alloc(kPageBytes, kPageBytes);
-      if (page == nullptr) throw std::bad_alloc();
-#if defined(__linux__)
-      if (!pages_.empty()) madvise(page, kPageBytes, MADV_HUGEPAGE);  // (a hint: without THP, ordinary pages)
-#endif
-      pages_.emplace_back(static_cast<BlockVoxels*>(page));
-    }
+    if (headers_.size() == pages_.size() * kPage) pages_.push_back(std::make_unique_for_overwrite<BlockVoxels[]>(kPage));
     headers_.emplace_back();
     return static_cast<std::uint32_t>(headers_.size() - 1);
   }
 
  private:
   std::vector<BlockHeader> headers_;
-  std::vector<Page> pages_;
+  std::vector<std::unique_ptr<BlockVoxels[]>> pages_;
 };
 
 // Finds a voxel's block through a small direct-mapped cache in front of the hash map:
