@@ -10,6 +10,7 @@
 #include <bit>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include <opencv2/imgproc.hpp>
@@ -35,6 +36,7 @@ using simd::Min;
 using simd::Select;
 constexpr F4 kLaneX = {0.0f, 1.0f, 2.0f, 3.0f};
 constexpr I4 kLaneBit = {1, 2, 4, 8};
+constexpr I4 kLaneIndex = {0, 1, 2, 3};
 
 // Voxels are grouped in blocks of 4 x 4 x 4 that hold their voxels' data side by side:
 // a frame's points, in pixel order, need one hash lookup per run of neighbouring pixels,
@@ -657,7 +659,11 @@ class VoxelMap::FreeSpaceTest {
     // Each pooled sample becomes the nearest of its 3 x 3 neighbours: a voxel is tested at
     // its cell's centre, and the cell's footprint (up to ~1 pooled pixel either side at
     // 1 m) must lie wholly over depth beyond it.
-    if (!pooled.nearest.empty()) cv::erode(pooled.nearest, nearest_, cv::Mat());
+    if (!pooled.nearest.empty()) {
+      padded_.create(pooled.nearest.rows, pooled.nearest.cols + 3, CV_32F);
+      nearest_ = padded_.colRange(0, pooled.nearest.cols);
+      cv::erode(pooled.nearest, nearest_, cv::Mat());  // (into the view: same size and type)
+    }
     const VoxelMapOptions& o = map.options_;
     const int w = pooled.window;
     pw_ = pooled.nearest.cols, ph_ = pooled.nearest.rows;
@@ -704,7 +710,7 @@ class VoxelMap::FreeSpaceTest {
   bool MayBeSeenThrough(const BlockHeader& b) const;
 
   Impl& im_;
-  cv::Mat nearest_;  // the pooled depth, nearest over 3 x 3 pooled pixels
+  cv::Mat padded_, nearest_;  // the pooled depth, nearest over 3 x 3 pooled pixels (rows padded by 3)
   bool after_insert_;
   int pw_, ph_, blocks_;
   Eigen::Matrix3f R_;
@@ -754,13 +760,20 @@ bool VoxelMap::FreeSpaceTest::MayBeSeenThrough(const BlockHeader& b) const {
     const int v0 = std::max(0, static_cast<int>(std::floor(fy_ * vmin + cy_)));
     const int v1 = std::min(ph_ - 1, static_cast<int>(std::floor(fy_ * vmax + cy_)));
     if (u0 > u1 || v0 > v1) return false;  // outside the image
-    if ((u1 - u0 + 1) * (v1 - v0 + 1) <= 64) {
-      float far = 0;
+    const int width = u1 - u0 + 1;
+    if (width * (v1 - v0 + 1) <= 64) {
+      // Four pixels at a time, lanes past the footprint's right edge masked out (they may
+      // read up to 3 floats past a row: the rows are padded).
+      F4 far = {0.0f, 0.0f, 0.0f, 0.0f};
       for (int v = v0; v <= v1; ++v) {
-        const float* row = nearest_.ptr<float>(v);
-        for (int u = u0; u <= u1; ++u) far = std::max(far, row[u]);
+        const float* row = nearest_.ptr<float>(v) + u0;
+        for (int k = 0; k < width; k += 4) {
+          F4 d;
+          std::memcpy(&d, row + k, sizeof d);
+          far = Max(far, Select(kLaneIndex + k < width, d));
+        }
       }
-      if (far <= zmin + margin_ + vs * 0.8661f) return false;
+      if (LaneMax(far) <= zmin + margin_ + vs * 0.8661f) return false;
     }
   }
   return true;
