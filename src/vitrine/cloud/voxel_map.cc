@@ -892,6 +892,7 @@ void LocalGlobalMapOptions::Check() const {
 struct LocalGlobalMap::Scratch {
   std::vector<RunBuffer> local_runs, global_runs;  // per band of rows
   PooledDepth pooled, pooled_global;  // the global one only when its window differs
+  std::vector<std::uint8_t> global_column;  // 1 for the columns the global map takes
 };
 
 LocalGlobalMap::LocalGlobalMap(const LocalGlobalMapOptions& options)
@@ -941,6 +942,10 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
   if (carve) StartPooling(frame.depth(), mask, options_.local.free_window, scratch.pooled);
   const int pool_window = options_.local.free_window, pooled_rows = scratch.pooled.nearest.rows;
   const int stride = options_.stride;
+  // The columns the global map takes (a table: `i % gs` per pixel compiled to a division).
+  scratch.global_column.assign(frame.columns(), 0);
+  for (int i = 0; i < frame.columns(); i += gs) scratch.global_column[i] = 1;
+  const std::uint8_t* const global_column = scratch.global_column.data();
   ParallelFor(bands, 0, [&](int begin, int end) {
     RunMerger local_merger, global_merger;  // per map: they cache its block ids
     for (int band = begin; band < end; ++band) {
@@ -958,7 +963,7 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
           } else {
             frame.ForEachKept(r, [&](int i, F4 p, F4 c) {
               to_local.Add(p, c);
-              if (i % gs == 0) to_global.Add(p, c);
+              if (global_column[i]) to_global.Add(p, c);
             });
           }
         }
