@@ -156,10 +156,11 @@ TEST(VoxelMap, SeenFreeOnlyBeyondTheCellsFarSide) {
 }
 
 TEST(VoxelMap, CellsAtASilhouetteAreNotSeenThroughWhileTheObjectIsThere) {
-  // A square patch at 1 m before a wall at 2 m, seen straight on. Its border cells stick
-  // out past its edge (their centres project onto the wall): the test's window around a
-  // cell's pixel must still see the patch, so nothing is carved while it is in view; once
-  // it is gone, all of it is.
+  // A square patch at 1 m (points to +-0.104 m) before a wall at 2 m, seen straight on.
+  // Its border cells (2 cm) stick out past its edge: on the right and at the bottom their
+  // centres project into the pooled pixel after the patch's last, onto the wall. The
+  // samples around a centre's projection still see the patch, so nothing is carved while
+  // it is in view; once it is gone, all of it is.
   VoxelMapOptions opt;
   opt.voxel_size = 0.02;
   opt.min_misses = 1;
@@ -167,14 +168,16 @@ TEST(VoxelMap, CellsAtASilhouetteAreNotSeenThroughWhileTheObjectIsThere) {
   opt.free_window = 2;
   std::vector<Eigen::Vector3f> patch;
   for (int i = -50; i <= 50; ++i) {
-    for (int j = -50; j <= 50; ++j) patch.emplace_back(0.00202f * i, 0.00202f * j, 1.0f);
+    for (int j = -50; j <= 50; ++j) patch.emplace_back(0.00208f * i, 0.00208f * j, 1.0f);
   }
-  const PinholeCamera cam = Cam();
+  PinholeCamera cam = Cam();
+  cam.cx = 80.8;  // pooled (fx 60): the right cells' centres (x = 0.11) at column 47.25; the patch ends in column 46
+  cam.cy = 60.8;
   cv::Mat with_patch(120, 160, CV_32F, cv::Scalar(2.0f));
   for (int v = 0; v < 120; ++v) {
     for (int u = 0; u < 160; ++u) {
       const double x = (u - cam.cx) / cam.fx, y = (v - cam.cy) / cam.fy;  // at z = 1
-      if (std::abs(x) <= 0.101 && std::abs(y) <= 0.101) with_patch.at<float>(v, u) = 1.0f;
+      if (std::abs(x) <= 0.104 && std::abs(y) <= 0.104) with_patch.at<float>(v, u) = 1.0f;
     }
   }
   const Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
