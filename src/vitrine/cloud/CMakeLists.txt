@@ -17,3 +17,8 @@ endif()
 set_source_files_properties(normals.cc PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno")
 # The map update kernels (back-projection into runs, run insertion) likewise.
 set_source_files_properties(voxel_map.cc backproject.cc PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno")
+# voxel_map_scene_test.cc renders a walk-through with the synth module, when it is built.
+if(TARGET vitrine_cloud_test AND TARGET vitrine_synth)
+  target_link_libraries(vitrine_cloud_test PRIVATE vitrine_synth)
+  target_compile_definitions(vitrine_cloud_test PRIVATE VITRINE_TEST_WITH_SYNTH)
+endif()
