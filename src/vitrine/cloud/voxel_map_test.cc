@@ -40,6 +40,16 @@ std::size_t CountNear(const PointCloud& c, float z) {
   return n;
 }
 
+// 2 cm voxels that one miss removes (one miss outweighs one hit), for the carving tests.
+VoxelMapOptions OneMissRemoves(int free_window) {
+  VoxelMapOptions opt;
+  opt.voxel_size = 0.02;
+  opt.min_misses = 1;
+  opt.miss_ratio = 0.5;
+  opt.free_window = free_window;
+  return opt;
+}
+
 TEST(VoxelMap, CentroidsHitsPerFrameAndBoundedWeight) {
   VoxelMapOptions opt;
   opt.voxel_size = 0.1;
@@ -107,11 +117,7 @@ TEST(VoxelMap, RunsOfOneVoxelAreSummed) {
 }
 
 TEST(VoxelMap, CarvingAfterAnInsertSkipsTheVoxelsItHit) {
-  VoxelMapOptions opt;
-  opt.voxel_size = 0.02;
-  opt.min_misses = 1;
-  opt.miss_ratio = 0.5;  // one miss outweighs one hit
-  opt.free_window = 1;
+  const VoxelMapOptions opt = OneMissRemoves(1);
   // A patch at 1 m straight ahead; the depth frame sees the wall at 2 m behind it.
   std::vector<Eigen::Vector3f> patch, elsewhere;
   for (int i = -5; i <= 5; ++i) {
@@ -139,13 +145,9 @@ TEST(VoxelMap, SeenFreeOnlyBeyondTheCellsFarSide) {
   // One point near the near face of a 2 cm cell centred at z = 1.01 m: the depth must lie
   // beyond the cell's far side (1.01 + half its diagonal, 1.0273) by the margin, wherever
   // in the cell the centroid is.
-  VoxelMapOptions opt;
-  opt.voxel_size = 0.02;
+  VoxelMapOptions opt = OneMissRemoves(1);
   opt.free_margin = 0.05;
   opt.noise_sigmas = 0;
-  opt.min_misses = 1;
-  opt.miss_ratio = 0.5;
-  opt.free_window = 1;
   const Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
   for (const auto& [depth_m, free] : {std::pair{1.07f, false}, std::pair{1.085f, true}}) {
     VoxelMap map(opt);
@@ -161,11 +163,7 @@ TEST(VoxelMap, CellsAtASilhouetteAreNotSeenThroughWhileTheObjectIsThere) {
   // centres project into the pooled pixel after the patch's last, onto the wall. The
   // samples around a centre's projection still see the patch, so nothing is carved while
   // it is in view; once it is gone, all of it is.
-  VoxelMapOptions opt;
-  opt.voxel_size = 0.02;
-  opt.min_misses = 1;
-  opt.miss_ratio = 0.5;
-  opt.free_window = 2;
+  const VoxelMapOptions opt = OneMissRemoves(2);
   std::vector<Eigen::Vector3f> patch;
   for (int i = -50; i <= 50; ++i) {
     for (int j = -50; j <= 50; ++j) patch.emplace_back(0.00208f * i, 0.00208f * j, 1.0f);
