@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 
@@ -25,7 +26,6 @@ struct Voxel {
 
 struct Block {
   Eigen::Vector3i coord;  // block coordinates: voxel = coord * kB + local
-  std::uint32_t last_frame = ~0u;
   std::array<Voxel, kBlockVoxels> voxels;
 };
 
@@ -39,11 +39,16 @@ struct TsdfVolume::Impl {
   std::vector<std::unique_ptr<Block>> blocks;  // stable addresses while growing
   std::uint32_t frame = 0;
 
-  std::uint32_t FindOrAdd(const Eigen::Vector3i& c) {
-    const std::uint32_t id = map.FindOrInsert(PackCell(c.x(), c.y(), c.z()), static_cast<std::uint32_t>(blocks.size()));
+  std::vector<std::uint32_t> last_frame;  // per block: the last frame that touched it (apart from the blocks: a dense array)
+  std::vector<std::vector<std::uint64_t>> band_keys;  // Integrate's per-band block lists, kept for their capacity
+
+  // The block with key `key` (PackCell of block coordinates), made when missing.
+  std::uint32_t FindOrAdd(std::uint64_t key) {
+    const std::uint32_t id = map.FindOrInsert(key, static_cast<std::uint32_t>(blocks.size()));
     if (id == blocks.size()) {
       blocks.push_back(std::make_unique<Block>());
-      blocks.back()->coord = c;
+      blocks.back()->coord = UnpackCell(key);
+      last_frame.push_back(~0u);
     }
     return id;
   }
@@ -108,53 +113,77 @@ void TsdfVolume::Integrate(const cv::Mat& depth, const cv::Mat& color, const Pin
   const Eigen::Vector3f t = world_from_camera.translation().cast<float>();
 
   // 1. Allocate the blocks that the truncation band around each observed point touches.
-  std::vector<std::uint32_t> active;
+  // The rays are cast in parallel over bands of rows, each band listing the blocks its
+  // rays cross in scan order; one pass over the bands in order then finds or makes the
+  // blocks, so ids and the active list come out as a serial scan gives them.
   const float block_m = vs * kB;
   const float inv_block = 1.0f / block_m;
   const int stride = options_.allocation_stride;
-  Eigen::Vector3i last_visit(std::numeric_limits<int>::min(), 0, 0);
-  auto visit = [&](const Eigen::Vector3i& c) {
-    if (c == last_visit) return;  // neighbouring rays mostly cross the same blocks
-    last_visit = c;
-    const std::uint32_t id = im.FindOrAdd(c);
-    Block& blk = *im.blocks[id];
-    if (blk.last_frame != frame) {
-      blk.last_frame = frame;
-      active.push_back(id);
+  const int sampled_rows = (depth.rows + stride - 1) / stride;
+  constexpr int kBandRows = 8;  // sampled rows per band
+  const int bands = (sampled_rows + kBandRows - 1) / kBandRows;
+  std::vector<std::vector<std::uint64_t>>& band_keys = im.band_keys;
+  if (static_cast<int>(band_keys.size()) < bands) band_keys.resize(bands);
+  ParallelFor(bands, options_.threads, [&](int band_begin, int band_end) {
+    for (int band = band_begin; band < band_end; ++band) {
+      std::vector<std::uint64_t>& keys = band_keys[band];
+      keys.clear();
+      // Neighbouring rays mostly cross the same blocks: a small direct-mapped set drops
+      // most repeats here (the pass below drops the rest).
+      std::array<std::uint64_t, 256> seen;
+      seen.fill(~0ull);  // PackCell never gives it
+      auto visit = [&](const Eigen::Vector3i& c) {
+        const std::uint64_t key = PackCell(c.x(), c.y(), c.z());
+        std::uint64_t& slot = seen[(key * 0x9E3779B97F4A7C15ull) >> 56];
+        if (slot == key) return;
+        slot = key;
+        keys.push_back(key);
+      };
+      const int v_end = std::min(depth.rows, (band + 1) * kBandRows * stride);
+      for (int v = band * kBandRows * stride; v < v_end; v += stride) {
+        const float* drow = depth.ptr<float>(v);
+        for (int u = 0; u < depth.cols; u += stride) {
+          const float d = drow[u];
+          if (!depth_ok(d, u, v)) continue;
+          const Eigen::Vector3f ray((u - cx) / fx, (v - cy) / fy, 1.0f);
+          // Every block the segment [d - trunc, d + trunc] along the ray crosses (3D DDA,
+          // Amanatides & Woo), in block units.
+          const Eigen::Vector3f a = (R * (ray * std::max(d - trunc, 0.0f)) + t) * inv_block;
+          const Eigen::Vector3f b = (R * (ray * (d + trunc)) + t) * inv_block;
+          const Eigen::Vector3f dir = b - a;
+          Eigen::Vector3i c = a.array().floor().cast<int>();
+          const Eigen::Vector3i end_c = b.array().floor().cast<int>();
+          Eigen::Vector3i step;
+          Eigen::Vector3f t_max, t_delta;
+          for (int k = 0; k < 3; ++k) {
+            step[k] = dir[k] > 0 ? 1 : (dir[k] < 0 ? -1 : 0);
+            const float next = step[k] > 0 ? c[k] + 1.0f : static_cast<float>(c[k]);
+            t_max[k] = step[k] != 0 ? (next - a[k]) / dir[k] : std::numeric_limits<float>::infinity();
+            t_delta[k] = step[k] != 0 ? std::abs(1.0f / dir[k]) : std::numeric_limits<float>::infinity();
+          }
+          visit(c);
+          for (int guard = 0; c != end_c && guard < 64; ++guard) {
+            int k = 0;
+            if (t_max[1] < t_max[k]) k = 1;
+            if (t_max[2] < t_max[k]) k = 2;
+            if (t_max[k] > 1.0f) break;
+            c[k] += step[k];
+            t_max[k] += t_delta[k];
+            visit(c);
+          }
+          visit(end_c);
+        }
+      }
     }
-  };
-  for (int v = 0; v < depth.rows; v += stride) {
-    const float* drow = depth.ptr<float>(v);
-    for (int u = 0; u < depth.cols; u += stride) {
-      const float d = drow[u];
-      if (!depth_ok(d, u, v)) continue;
-      const Eigen::Vector3f ray((u - cx) / fx, (v - cy) / fy, 1.0f);
-      // Every block the segment [d - trunc, d + trunc] along the ray crosses (3D DDA,
-      // Amanatides & Woo), in block units.
-      const Eigen::Vector3f a = (R * (ray * std::max(d - trunc, 0.0f)) + t) * inv_block;
-      const Eigen::Vector3f b = (R * (ray * (d + trunc)) + t) * inv_block;
-      const Eigen::Vector3f dir = b - a;
-      Eigen::Vector3i c = a.array().floor().cast<int>();
-      const Eigen::Vector3i end_c = b.array().floor().cast<int>();
-      Eigen::Vector3i step;
-      Eigen::Vector3f t_max, t_delta;
-      for (int k = 0; k < 3; ++k) {
-        step[k] = dir[k] > 0 ? 1 : (dir[k] < 0 ? -1 : 0);
-        const float next = step[k] > 0 ? c[k] + 1.0f : static_cast<float>(c[k]);
-        t_max[k] = step[k] != 0 ? (next - a[k]) / dir[k] : std::numeric_limits<float>::infinity();
-        t_delta[k] = step[k] != 0 ? std::abs(1.0f / dir[k]) : std::numeric_limits<float>::infinity();
+  });
+  std::vector<std::uint32_t> active;
+  for (int band = 0; band < bands; ++band) {
+    for (const std::uint64_t key : band_keys[band]) {
+      const std::uint32_t id = im.FindOrAdd(key);
+      if (im.last_frame[id] != frame) {
+        im.last_frame[id] = frame;
+        active.push_back(id);
       }
-      visit(c);
-      for (int guard = 0; c != end_c && guard < 64; ++guard) {
-        int k = 0;
-        if (t_max[1] < t_max[k]) k = 1;
-        if (t_max[2] < t_max[k]) k = 2;
-        if (t_max[k] > 1.0f) break;
-        c[k] += step[k];
-        t_max[k] += t_delta[k];
-        visit(c);
-      }
-      visit(end_c);
     }
   }
 

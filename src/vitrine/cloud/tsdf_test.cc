@@ -161,6 +161,34 @@ TEST(Tsdf, SphereFromFourteenViewsIsAClosedAccurateSurface) {
   EXPECT_EQ(duplicated, 0);
 }
 
+TEST(Tsdf, VolumeDoesNotDependOnTheThreadCount) {
+  // The rays that allocate blocks are cast in parallel bands, the voxels updated in
+  // parallel blocks: block ids, voxels and so the mesh must come out the same.
+  const PinholeCamera cam = SmallCamera();
+  const Eigen::Vector3d centre(0.05, -0.02, 0.03);
+  cv::Mat color(cam.height, cam.width, CV_8UC3, cv::Scalar(30, 60, 90));
+  auto fuse = [&](int threads) {
+    TsdfOptions opt;
+    opt.allocation_stride = 1;
+    opt.threads = threads;
+    TsdfVolume volume(opt);
+    for (const Eigen::Vector3d& dir : {Eigen::Vector3d(1, 0, 0), Eigen::Vector3d(-1, 0.2, 0), Eigen::Vector3d(0, 1, 0.3)}) {
+      const Eigen::Isometry3d pose = LookAt(centre + dir.normalized(), centre, {0, 0, 1});
+      volume.Integrate(RenderSphere(cam, pose, centre, 0.3), color, cam, pose);
+    }
+    return std::pair{volume.block_count(), volume.ExtractMesh()};
+  };
+  const auto [blocks1, mesh1] = fuse(1);
+  for (int threads : {2, 3}) {
+    const auto [blocks, mesh] = fuse(threads);
+    EXPECT_EQ(blocks, blocks1) << threads;
+    ASSERT_EQ(mesh.vertices.size(), mesh1.vertices.size()) << threads;
+    ASSERT_GT(mesh.vertices.size(), 1000u);
+    EXPECT_TRUE(mesh.vertices == mesh1.vertices) << threads;
+    EXPECT_TRUE(mesh.triangles == mesh1.triangles) << threads;
+  }
+}
+
 TEST(Tsdf, MaskedPixelsNeverEnterTheVolume) {
   const PinholeCamera cam = SmallCamera();
   const Eigen::Vector3d centre(0, 0, 0);
