@@ -184,7 +184,17 @@ PointCloud VoxelDownsample(const PointCloud& cloud, const VoxelDownsampleOptions
       std::vector<Eigen::Vector3d>* ns = has_n ? &nsum[t] : nullptr;
       std::vector<std::uint16_t> used;
       for (const auto* runs : tiles[t]) {
-        for (const auto& [run_begin, run_end] : *runs) {
+        const std::size_t nr = runs->size();
+        for (std::size_t k = 0; k < nr; ++k) {
+          const auto [run_begin, run_end] = (*runs)[k];
+          // A tile's runs lie scattered over the cloud (one per frame and row): the next
+          // run's first points are fetched while this one is summed.
+          if (k + 1 < nr) {
+            const std::uint32_t next = (*runs)[k + 1].first;
+            __builtin_prefetch(&cloud.points[next]);
+            __builtin_prefetch(&local[next]);
+            if (has_c) __builtin_prefetch(&cloud.colors[next]);
+          }
           for (std::uint32_t i = run_begin; i < run_end; ++i) {
           const Eigen::Vector3f& p = cloud.points[i];
           const std::uint32_t l = local[i];
