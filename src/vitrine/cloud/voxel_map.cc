@@ -591,12 +591,15 @@ void StartPooling(const cv::Mat& depth, const cv::Mat& mask, int w, PooledDepth&
   }
   if (w < 1) throw OptionsError("depth pooling window must be >= 1");
   out.window = w;
-  out.nearest.create(depth.rows / w, depth.cols / w, CV_32F);
+  const int rows = depth.rows / w, cols = depth.cols / w;
+  out.blocks.create(rows, cols, CV_32F);
+  out.storage.create(rows, cols + 3, CV_32F);
+  out.nearest = out.storage.colRange(0, cols);
 }
 
-// Pooled rows [begin, end) of `out` (sized by StartPooling).
+// The blocks' nearest samples of pooled rows [begin, end) of `out` (sized by StartPooling).
 void PoolRows(const cv::Mat& depth, const cv::Mat& mask, int begin, int end, PooledDepth& out) {
-  const int w = out.window, pw = out.nearest.cols;
+  const int w = out.window, pw = out.blocks.cols;
   const int width = pw * w;
   // Per block row: the nearest valid sample of each column over the window's rows, then
   // of each window of columns (unit-stride loops over rows, which the compiler vectorises).
@@ -620,7 +623,7 @@ void PoolRows(const cv::Mat& depth, const cv::Mat& mask, int begin, int end, Poo
         }
       }
     }
-    float* o = out.nearest.ptr<float>(by);
+    float* o = out.blocks.ptr<float>(by);
     for (int bx = 0; bx < pw; ++bx) {
       float lo = col[bx * w];
       for (int k = 1; k < w; ++k) lo = std::min(lo, col[bx * w + k]);
@@ -628,11 +631,18 @@ void PoolRows(const cv::Mat& depth, const cv::Mat& mask, int begin, int end, Poo
     }
   }
 }
+
+// Each block's sample spread to the nearest over it and its eight neighbours (once every
+// row is pooled).
+void FinishPooling(PooledDepth& out) {
+  if (!out.blocks.empty()) cv::erode(out.blocks, out.nearest, cv::Mat());  // (into the view: same size and type)
+}
 }  // namespace
 
 void PoolDepth(const cv::Mat& depth, const cv::Mat& mask, int w, PooledDepth& out) {
   StartPooling(depth, mask, w, out);
-  ParallelFor(out.nearest.rows, 0, [&](int begin, int end) { PoolRows(depth, mask, begin, end, out); }, 8);
+  ParallelFor(out.blocks.rows, 0, [&](int begin, int end) { PoolRows(depth, mask, begin, end, out); }, 8);
+  FinishPooling(out);
 }
 
 std::size_t VoxelMap::CarveFreeSpace(const cv::Mat& depth, const PinholeCamera& camera,
@@ -655,15 +665,7 @@ class VoxelMap::FreeSpaceTest {
  public:
   FreeSpaceTest(VoxelMap& map, const PooledDepth& pooled, const PinholeCamera& camera,
                 const Eigen::Isometry3d& world_from_camera, bool after_insert)
-      : im_(*map.impl_), after_insert_(after_insert) {
-    // Each pooled sample becomes the nearest of its 3 x 3 neighbours: a voxel is tested at
-    // its cell's centre, and the cell's footprint (up to ~1 pooled pixel either side at
-    // 1 m) must lie wholly over depth beyond it.
-    if (!pooled.nearest.empty()) {
-      padded_.create(pooled.nearest.rows, pooled.nearest.cols + 3, CV_32F);
-      nearest_ = padded_.colRange(0, pooled.nearest.cols);
-      cv::erode(pooled.nearest, nearest_, cv::Mat());  // (into the view: same size and type)
-    }
+      : im_(*map.impl_), pooled_(pooled), after_insert_(after_insert) {
     const VoxelMapOptions& o = map.options_;
     const int w = pooled.window;
     pw_ = pooled.nearest.cols, ph_ = pooled.nearest.rows;
@@ -686,6 +688,7 @@ class VoxelMap::FreeSpaceTest {
                Eigen::Vector3f(0, fy_, cy_).normalized(), Eigen::Vector3f(0, -fy_, H_ - cy_).normalized()};
     vs_ = static_cast<float>(o.voxel_size);
     block_radius_ = vs_ * kBlockEdge * 0.8661f;  // half the block's diagonal, rounded up
+    half_diagonal_ = vs_ * 0.8661f;                // the same of a voxel
     remove_.assign(blocks_, 0);
     last_insert_ = im_.frame;
   }
@@ -710,12 +713,12 @@ class VoxelMap::FreeSpaceTest {
   bool MayBeSeenThrough(const BlockHeader& b) const;
 
   Impl& im_;
-  cv::Mat padded_, nearest_;  // the pooled depth, nearest over 3 x 3 pooled pixels (rows padded by 3)
+  const PooledDepth& pooled_;
   bool after_insert_;
   int pw_, ph_, blocks_;
   Eigen::Matrix3f R_;
   Eigen::Vector3f t_;
-  float fx_, fy_, cx_, cy_, margin_, sigmas_, miss_ratio_, W_, H_, vs_, block_radius_;
+  float fx_, fy_, cx_, cy_, margin_, sigmas_, miss_ratio_, W_, H_, vs_, block_radius_, half_diagonal_;
   int max_count_, min_misses_;
   std::array<Eigen::Vector3f, 4> planes_;
   std::vector<std::uint64_t> remove_;  // per block: voxels to remove (each block's word written by one thread)
@@ -766,14 +769,14 @@ bool VoxelMap::FreeSpaceTest::MayBeSeenThrough(const BlockHeader& b) const {
       // read up to 3 floats past a row: the rows are padded).
       F4 far = {0.0f, 0.0f, 0.0f, 0.0f};
       for (int v = v0; v <= v1; ++v) {
-        const float* row = nearest_.ptr<float>(v) + u0;
+        const float* row = pooled_.nearest.ptr<float>(v) + u0;
         for (int k = 0; k < width; k += 4) {
           F4 d;
           std::memcpy(&d, row + k, sizeof d);
           far = Max(far, Select(kLaneIndex + k < width, d));
         }
       }
-      if (LaneMax(far) <= zmin + margin_ + vs * 0.8661f) return false;
+      if (LaneMax(far) <= zmin + margin_ + half_diagonal_) return false;
     }
   }
   return true;
@@ -781,10 +784,10 @@ bool VoxelMap::FreeSpaceTest::MayBeSeenThrough(const BlockHeader& b) const {
 
 void VoxelMap::FreeSpaceTest::Test(int begin, int end) {
   // The voxels are tested at their cells' centres, so only the block headers are read
-  // until a voxel is found free (~1 in 50 of those tested): loading the voxels' centroids
-  // was most of the test's time (a frame tests ~10^5 voxels spread over the map). The
-  // depth must then lie beyond the cell's far side (centre + half its diagonal), where
-  // the centroid may be, by the tolerance.
+  // until a voxel is found free (few are): loading the voxels' centroids was most of the
+  // test's time (a frame tests ~10^5 voxels spread over the map). The depth must then lie
+  // beyond the cell's far side (centre + half its diagonal), where the centroid may be,
+  // by the tolerance, over the pooled blocks around the centre's pixel (PooledDepth).
   constexpr int kSub = 256;
   int tested[kSub];
   // Local copies for the voxel loop: its byte stores could alias the members, which
@@ -792,11 +795,11 @@ void VoxelMap::FreeSpaceTest::Test(int begin, int end) {
   const Eigen::Matrix3f Rv = R_ * vs_;  // camera-frame offsets of one voxel edge along x, y, z
   const Eigen::Vector3f centre0 = Rv * Eigen::Vector3f::Constant(0.5f) + t_;  // voxel 0's centre, block origin 0
   const float fxc = fx_, fyc = fy_, cxc = cx_, cyc = cy_, Wc = W_, Hc = H_, margin_c = margin_, sigmas_c = sigmas_;
-  const float half_diagonal = vs_ * 0.8661f;
+  const float half_diagonal = half_diagonal_;
   const float ratio = miss_ratio_;
   const int cap = max_count_, min_m = min_misses_;
-  const float* const depth = nearest_.ptr<float>(0);
-  const std::size_t depth_step = nearest_.step1();
+  const float* const depth = pooled_.nearest.ptr<float>(0);
+  const std::size_t depth_step = pooled_.nearest.step1();
   const BlockStore::View blocks = im_.blocks.view();
   std::uint64_t* const removal = remove_.data();
   // Camera-frame x, y, z of the four voxel centres of a line (x = 0..3 in the block),
@@ -940,7 +943,7 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
   // The bands also pool the depth for the free-space test (their rows are in cache).
   const bool carve = options_.carve_free_space && stats_.frames > 0;
   if (carve) StartPooling(frame.depth(), mask, options_.local.free_window, scratch.pooled);
-  const int pool_window = options_.local.free_window, pooled_rows = scratch.pooled.nearest.rows;
+  const int pool_window = options_.local.free_window, pooled_rows = scratch.pooled.blocks.rows;
   const int stride = options_.stride;
   // The columns the global map takes (a table: `i % gs` per pixel compiled to a division).
   scratch.global_column.assign(frame.columns(), 0);
@@ -978,6 +981,7 @@ void LocalGlobalMap::AddFrame(const cv::Mat& depth, const cv::Mat& color, const 
       }
     }
   });
+  if (carve) FinishPooling(scratch.pooled);
   lap(sec.backproject);
   // Both maps' updates in one parallel loop over the halves of their blocks (the local
   // map's halves first: they are the larger).

@@ -32,13 +32,13 @@ class RunMerger;  // sums the runs of one voxel in a band, finds their blocks
 
 struct VoxelMapOptions {
   double voxel_size = 0.01;     // metres
-  // A voxel counts as seen free when every depth sample in a small window around its
-  // centre's pixel is farther than the voxel's far side (its centre's depth + half its
-  // diagonal) by max(free_margin, noise_sigmas * sigma(z)), with
+  // A voxel counts as seen free when every depth sample in the free_window block of its
+  // centre's pixel and the eight blocks around it is farther than the voxel's far side
+  // (its centre's depth + half its diagonal) by max(free_margin, noise_sigmas * sigma(z)), with
   // sigma(z) = 0.0012 + 0.0019 (z - 0.4)^2 m (Kinect-type depth noise, Nguyen et al. 2012).
   double free_margin = 0.05;
   double noise_sigmas = 3.0;
-  int free_window = 4;          // the window (pixels, square); also the ray sampling step
+  int free_window = 4;          // the pooling block (pixels, square); also the ray sampling step
   int min_hits = 1;             // voxels with fewer hits are not output
   int min_misses = 2;           // a voxel must be seen free at least this often before removal
   // Hit/miss counts saturate here, and a voxel's centroid and colour stand for at most
@@ -48,11 +48,14 @@ struct VoxelMapOptions {
   void Check() const;
 };
 
-// A depth frame pooled into window x window blocks keeping the nearest sample (0 when
-// any sample of the block is missing or masked), for the free-space test.
+// A depth frame pooled for the free-space test into window x window blocks, each keeping
+// the nearest sample of itself and its eight neighbouring blocks (0 when any of those
+// samples is missing or masked): a voxel is tested at its cell's centre, and the cell may
+// reach about a block past the block of the centre's pixel.
 struct PooledDepth {
-  cv::Mat nearest;  // CV_32F, (rows / window) x (cols / window)
+  cv::Mat nearest;  // CV_32F, (rows / window) x (cols / window); rows padded by 3 floats (a view into `storage`)
   int window = 1;
+  cv::Mat blocks, storage;  // each block's own nearest sample (before the spread); nearest's padded rows
 };
 // Throws InputError for a depth map that is not CV_32F or a mask of another size/type.
 void PoolDepth(const cv::Mat& depth, const cv::Mat& mask, int window, PooledDepth& out);
