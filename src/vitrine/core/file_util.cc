@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "vitrine/core/error.h"
+#include "vitrine/core/output_transaction.h"
 
 namespace vitrine {
 
@@ -24,26 +25,42 @@ void RequireReadableFile(const fs::path& path) {
 void EnsureDirectory(const fs::path& dir) {
   if (dir.empty()) return;
   std::error_code ec;
+  if (fs::is_directory(dir, ec)) return;
+  // The folders that do not exist yet, outermost last, so a rolled-back command removes them again.
+  std::vector<fs::path> created;
+  for (fs::path p = fs::absolute(dir, ec).lexically_normal(); !p.empty() && !fs::exists(p, ec); p = p.parent_path()) {
+    created.push_back(p);
+    if (p == p.parent_path()) break;
+  }
   fs::create_directories(dir, ec);
   if (ec || !fs::is_directory(dir)) {
     throw InputError(dir.string(), fmt::format("cannot create directory ({})", ec ? ec.message() : "exists as a file"));
   }
+  if (OutputTransaction* tx = OutputTransaction::Active()) {
+    for (const auto& p : created) tx->NoteCreatedDirectory(p);
+  }
 }
 
 void WriteAtomically(const fs::path& path, const std::function<void(const fs::path& tmp)>& write) {
+  std::error_code ec;
+  if (path.empty()) throw InputError("(output)", "empty file name");
+  if (fs::is_directory(path, ec)) throw InputError(path.string(), "is a folder, cannot write the file there");
   const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
   EnsureDirectory(parent);
   static thread_local std::mt19937_64 rng{std::random_device{}()};
   const fs::path tmp = parent / fmt::format(".{}.tmp{:08x}{}", path.stem().string(),
                                             static_cast<unsigned>(rng()), path.extension().string());
+  OutputTransaction* tx = OutputTransaction::Active();
   try {
     write(tmp);
-    std::error_code ec;
     if (!fs::exists(tmp, ec)) throw InputError(path.string(), "writer produced no file");
-    fs::rename(tmp, path, ec);
-    if (ec) throw InputError(path.string(), fmt::format("cannot write file ({})", ec.message()));
+    if (tx) {
+      tx->Stage(tmp, path);  // renamed when the whole command has succeeded
+    } else {
+      fs::rename(tmp, path, ec);
+      if (ec) throw InputError(path.string(), fmt::format("cannot write file ({})", ec.message()));
+    }
   } catch (...) {
-    std::error_code ec;
     fs::remove(tmp, ec);
     throw;
   }

@@ -12,13 +12,16 @@ namespace fs = std::filesystem;
 // Throws InputError unless `path` is an existing regular, readable file.
 void RequireReadableFile(const fs::path& path);
 
-// Creates `dir` (and parents); throws InputError naming it on failure.
+// Creates `dir` (and parents); throws InputError naming it on failure. Folders it
+// creates while an OutputTransaction is open are removed again on rollback if empty.
 void EnsureDirectory(const fs::path& dir);
 
 // Writes a file atomically: `write` gets a temporary path in the same folder
 // (same extension, so format-by-extension writers work) and must create it;
 // on success it is renamed over `path`, on any exception it is removed and the
-// previous content of `path` is left untouched.
+// previous content of `path` is left untouched. While an OutputTransaction is open
+// the rename waits for its Commit() (whole-command atomicity, output_transaction.h).
+// A `path` that is an existing folder is refused before anything is written.
 void WriteAtomically(const fs::path& path, const std::function<void(const fs::path& tmp)>& write);
 
 // Writes a text/binary blob atomically.
