@@ -28,8 +28,78 @@
 namespace vitrine::app {
 namespace {
 
+// Numeric options, checked in the words of their flags before any library call: NaN, inf and
+// values out of range are refused (not taken as "off", and not reported later under the
+// library's field names).
+class FlagChecks {
+ public:
+  // finite and >= 0 (0 usually means "off")
+  FlagChecks& NonNegative(const char* flag, double v, const char* note = "") {
+    problems_.Require(std::isfinite(v) && v >= 0, fmt::format("{} must be a finite number >= 0{}, got {}", flag, note, v));
+    return *this;
+  }
+  FlagChecks& Positive(const char* flag, double v) {
+    problems_.Require(std::isfinite(v) && v > 0, fmt::format("{} must be a finite number > 0, got {}", flag, v));
+    return *this;
+  }
+  FlagChecks& IntRange(const char* flag, long long v, long long lo, long long hi) {
+    problems_.Require(v >= lo && v <= hi, fmt::format("{} must be in [{}, {}], got {}", flag, lo, hi, v));
+    return *this;
+  }
+  FlagChecks& Require(bool ok, const std::string& problem) {
+    problems_.Require(ok, problem);
+    return *this;
+  }
+  void ThrowIfAny() const { problems_.ThrowIfAny(); }
+
+ private:
+  ProblemList problems_{"options"};
+};
+
+// Runs library work `fn` on data read from `file`. The library names what it was given
+// generically ("cloud", "point cloud", "depth"): such an InputError is re-attributed to `file`,
+// and both it and an OptionsError (e.g. a resource cap) are prefixed with `step`, the flag
+// (and value) whose work found the problem, so that the message names the file and the flag.
+template <typename Fn>
+decltype(auto) OnInput(const std::string& file, const std::string& step, Fn&& fn) {
+  auto with_step = [&](std::string_view problem) {
+    return step.empty() ? std::string(problem) : fmt::format("{}: {}", step, problem);
+  };
+  try {
+    return fn();
+  } catch (const InputError& e) {
+    std::string_view problem = e.what();
+    if (e.input() == file) throw;
+    if (problem.starts_with(e.input()) && problem.substr(e.input().size()).starts_with(": ")) {
+      problem.remove_prefix(e.input().size() + 2);
+    }
+    // "cloud" and "point cloud" are the file itself; other names ("mask", "Poisson mesh") stay.
+    const bool generic = e.input() == "cloud" || e.input() == "point cloud";
+    throw InputError(file, with_step(generic ? std::string(problem) : fmt::format("{}: {}", e.input(), problem)));
+  } catch (const OptionsError& e) {
+    throw OptionsError(with_step(fmt::format("{} (with {})", e.what(), file)));
+  }
+}
+
+std::string Step(const char* flag, double value) { return fmt::format("{} {}", flag, value); }
+
+// Q, P1 and K1 hold the principal point and focal length of the image size the rig was
+// calibrated (and rectified) at: applied to an image of another size they give a distorted
+// cloud, so refuse it, naming both files.
+void RequireCalibratedSize(const StereoCalibration& calib, const std::string& calib_path, const cv::Mat& image,
+                           const std::string& image_path) {
+  if (calib.image_size.area() > 0 && image.size() != calib.image_size) {
+    throw InputError(image_path, fmt::format("is {}x{}, but {} was calibrated for {}x{} images", image.cols, image.rows,
+                                             calib_path, calib.image_size.width, calib.image_size.height));
+  }
+}
+
 PinholeCamera ParseIntrinsics(const std::string& text, cv::Size size) {
   const std::vector<double> v = ParseNumbers(text, "--intrinsics", 4, "fx,fy,cx,cy");
+  for (double x : v) {
+    if (!std::isfinite(x)) throw OptionsError(fmt::format("--intrinsics: {} is not a finite number", x));
+  }
+  if (!(v[0] > 0 && v[1] > 0)) throw OptionsError("--intrinsics: fx and fy must be > 0");
   PinholeCamera cam;
   cam.fx = v[0];
   cam.fy = v[1];
@@ -92,6 +162,9 @@ double Sharpness(const cv::Mat& bgr) {
 
 Eigen::Vector3f ParseVector3(const std::string& text, const std::string& option) {
   const std::vector<double> v = ParseNumbers(text, option, 3, "x,y,z");
+  for (double x : v) {
+    if (!std::isfinite(x) || std::abs(x) > 1e30) throw OptionsError(fmt::format("{}: {} is not a finite coordinate", option, x));
+  }
   return Eigen::Vector3d(v[0], v[1], v[2]).cast<float>();
 }
 
@@ -102,6 +175,17 @@ void AddPoissonOptions(CLI::App* cmd, cloud::PoissonOptions& o, const std::strin
   cmd->add_option("--" + prefix + "trim", o.density_quantile,
                   "Remove the Poisson vertices whose density is below this quantile (0 = keep all)")
       ->capture_default_str();
+}
+
+// Open3D's Poisson refuses depths below 2 (PoissonOptions::Check allows the same range).
+constexpr int kMinPoissonDepth = 2, kMaxPoissonDepth = 16;
+
+// The Poisson options in flag names (`prefix`: "" for `mesh`, "poisson-" for `reconstruct`).
+void CheckPoissonFlags(FlagChecks& checks, const cloud::PoissonOptions& o, const std::string& prefix) {
+  const std::string depth = "--" + prefix + "depth", trim = "--" + prefix + "trim";
+  checks.IntRange(depth.c_str(), o.depth, kMinPoissonDepth, kMaxPoissonDepth);
+  checks.Require(o.density_quantile >= 0 && o.density_quantile < 1,
+                 fmt::format("{} must be in [0, 1), got {}", trim, o.density_quantile));
 }
 
 cloud::TriangleMesh RunPoisson(const cloud::PointCloud& c, const cloud::PoissonOptions& o) {
@@ -209,6 +293,36 @@ void RegisterCloudCommands(CLI::App& app) {
     cmd->add_flag("--ascii", args->ascii, "Write ASCII PLY / PCD instead of binary");
     cmd->callback([args] {
       const Args& a = *args;
+      FlagChecks checks;
+      checks.Positive("--depth-scale", a.depth_scale)
+          .NonNegative("--min-depth", a.backproject.min_depth)
+          .Positive("--max-depth", a.backproject.max_depth)
+          .Require(!(a.backproject.max_depth <= a.backproject.min_depth), "--max-depth must be > --min-depth")
+          .IntRange("--stride", a.backproject.stride, 1, 1 << 16)
+          .NonNegative("--voxel", a.voxel, " (0 = off)")
+          .NonNegative("--normals", a.normals_radius, " (0 = off)");
+      if (!a.local_map.empty() || !a.global_map.empty()) {
+        checks.Positive("--local-voxel", a.maps.local.voxel_size)
+            .Positive("--global-voxel", a.maps.global.voxel_size)
+            .Positive("--local-radius", a.maps.local_radius);
+      }
+      if (!a.mesh.empty() && a.mesh_method == "tsdf") {
+        checks.Positive("--tsdf-voxel", a.tsdf.voxel_size).Positive("--tsdf-trunc", a.tsdf.truncation);
+        checks.Require(!(a.tsdf.truncation < a.tsdf.voxel_size), "--tsdf-trunc must be >= --tsdf-voxel");
+        // Each ray allocates at most 64 blocks (8 voxels each) of its truncation band.
+        checks.Require(!(a.tsdf.truncation > 256 * a.tsdf.voxel_size), "--tsdf-trunc must be at most 256 x --tsdf-voxel");
+      }
+      if (!a.mesh.empty() && a.mesh_method == "poisson") CheckPoissonFlags(checks, a.poisson, "poisson-");
+      if (a.texture) {
+        checks.IntRange("--texture-size", a.atlas.max_atlas_size, 64, 32768)
+            .Require(!a.atlas.power_of_two || (a.atlas.max_atlas_size & (a.atlas.max_atlas_size - 1)) == 0,
+                     "--texture-pot needs a power-of-two --texture-size")
+            .Require(a.atlas.texel_scale > 0 && a.atlas.texel_scale <= 16,
+                     fmt::format("--texture-scale must be in (0, 16], got {}", a.atlas.texel_scale));
+      }
+      checks.ThrowIfAny();
+      // The input the cloud comes from, for messages about it.
+      const std::string source = a.disparity.empty() ? a.depth_dir : a.disparity;
       cloud::PointCloud result;
       std::unique_ptr<cloud::TsdfVolume> volume;
       if (a.draco && a.mesh.empty()) throw OptionsError("--draco compresses the --mesh .glb: give --mesh");
@@ -253,20 +367,34 @@ void RegisterCloudCommands(CLI::App& app) {
         if (a.calib.empty()) throw OptionsError("--disparity needs --calib");
         const StereoCalibration calib = LoadStereoCalibration(a.calib);
         const cv::Mat disparity = ReadDisparity(a.disparity);
+        RequireCalibratedSize(calib, a.calib, disparity, a.disparity);
+        if (!mask.empty() && mask.size() != disparity.size()) {
+          throw InputError(a.mask, fmt::format("is {}x{}, but the disparity map {} is {}x{}", mask.cols, mask.rows,
+                                               a.disparity, disparity.cols, disparity.rows));
+        }
         const cv::Mat left = a.left.empty() ? cv::Mat() : ReadImage(a.left, 1);
+        if (!left.empty() && left.size() != disparity.size()) {
+          throw InputError(a.left, fmt::format("is {}x{}, but the disparity map {} is {}x{}", left.cols, left.rows,
+                                               a.disparity, disparity.cols, disparity.rows));
+        }
         PinholeCamera cam;
         if (calib.HasRectification() && !calib.Q.empty()) {
-          result = cloud::DisparityToCloud(disparity, left, calib.Q, a.backproject, mask);
+          result = OnInput(a.disparity, "", [&] { return cloud::DisparityToCloud(disparity, left, calib.Q, a.backproject, mask); });
           cam = PinholeCamera::FromK(calib.P1.colRange(0, 3), disparity.size());
         } else {
           cam = PinholeCamera::FromK(calib.K1, disparity.size());
-          result = cloud::DepthToCloud(cloud::DisparityToDepth(disparity, cam.fx, calib.BaselineLength()), left, cam,
+          result = OnInput(a.disparity, "", [&] {
+            return cloud::DepthToCloud(cloud::DisparityToDepth(disparity, cam.fx, calib.BaselineLength()), left, cam,
                                        a.backproject, mask);
+          });
         }
         if (volume || a.texture) {
           const cv::Mat depth = cloud::DisparityToDepth(disparity, cam.fx, calib.BaselineLength());
           const cv::Mat bgr = AsBgr(left);
-          if (volume) volume->Integrate(depth, bgr, cam, Eigen::Isometry3d::Identity(), mask);
+          if (volume) {
+            OnInput(a.disparity, Step("--tsdf-voxel", a.tsdf.voxel_size),
+                    [&] { volume->Integrate(depth, bgr, cam, Eigen::Isometry3d::Identity(), mask); });
+          }
           // The one view the cloud was made from textures the mesh.
           if (a.texture) views.push_back({bgr, depth, mask, cam, Eigen::Isometry3d::Identity()});
         }
@@ -291,16 +419,30 @@ void RegisterCloudCommands(CLI::App& app) {
             cam = ParseIntrinsics(a.intrinsics, depth.size());
           } else if (!a.calib.empty()) {
             const StereoCalibration calib = LoadStereoCalibration(a.calib);
+            RequireCalibratedSize(calib, a.calib, depth, f.depth.string());
             cam = PinholeCamera::FromK(calib.K1, depth.size());
           } else {
             throw OptionsError("--depth needs --intrinsics or --calib");
           }
           const Eigen::Isometry3d pose = f.world_from_camera.value_or(Eigen::Isometry3d::Identity());
           centre_sum += pose.translation();
-          result.Append(cloud::DepthToCloud(depth, color, cam, a.backproject, mask, pose));
+          if (!a.mask.empty() && mask.size() != depth.size()) {
+            throw InputError(a.mask, fmt::format("is {}x{}, but the depth frame {} is {}x{}", mask.cols, mask.rows,
+                                                 f.depth.string(), depth.cols, depth.rows));
+          }
+          if (!pose.matrix().allFinite() || pose.translation().cwiseAbs().maxCoeff() > 1e9) {
+            throw InputError(a.poses, fmt::format("the pose of {} is not finite (or beyond 1e9 m)", f.depth.string()));
+          }
+          result.Append(OnInput(f.depth.string(), "", [&] { return cloud::DepthToCloud(depth, color, cam, a.backproject, mask, pose); }));
           const cv::Mat bgr = AsBgr(color);  // once: the TSDF, the maps and the texture views share it
-          if (volume) volume->Integrate(depth, bgr, cam, pose, mask);
-          if (maps) maps->AddFrame(depth, bgr, cam, pose, mask);
+          if (volume) {
+            OnInput(f.depth.string(), Step("--tsdf-voxel", a.tsdf.voxel_size), [&] { volume->Integrate(depth, bgr, cam, pose, mask); });
+          }
+          if (maps) {
+            OnInput(f.depth.string(),
+                    fmt::format("--local-voxel {} / --global-voxel {}", a.maps.local.voxel_size, a.maps.global.voxel_size),
+                    [&] { maps->AddFrame(depth, bgr, cam, pose, mask); });
+          }
           if (a.texture && !color.empty()) {
             const double sharpness = Sharpness(bgr);
             if (sharpness > block_sharpness) {
@@ -324,12 +466,12 @@ void RegisterCloudCommands(CLI::App& app) {
         throw OptionsError("give --depth DIR or --disparity FILE");
       }
       if (result.empty()) throw InputError(a.disparity.empty() ? a.depth_dir : a.disparity, "no valid depth: the cloud is empty");
-      if (a.voxel > 0) result = cloud::VoxelDownsample(result, {a.voxel});
+      if (a.voxel > 0) result = OnInput(source, Step("--voxel", a.voxel), [&] { return cloud::VoxelDownsample(result, {a.voxel}); });
       if (a.normals_radius > 0) {
         cloud::NormalOptions no;
         no.radius = a.normals_radius;
         no.orient_towards = viewpoint;
-        result.normals = cloud::EstimateNormals(result, no);
+        result.normals = OnInput(source, Step("--normals", a.normals_radius), [&] { return cloud::EstimateNormals(result, no); });
       }
       WriteCloud(a.output, result, a.ascii, viewpoint.cast<double>());
       if (maps) {
@@ -352,7 +494,7 @@ void RegisterCloudCommands(CLI::App& app) {
       if (!a.mesh.empty() && a.mesh_method == "poisson") {
         cloud::PoissonOptions po = a.poisson;
         po.sensor_position = viewpoint;  // the (mean) camera centre orients estimated normals
-        write_mesh(RunPoisson(result, po));
+        write_mesh(OnInput(source, "--mesh-method poisson", [&] { return RunPoisson(result, po); }));
       }
     });
   }
@@ -376,22 +518,29 @@ void RegisterCloudCommands(CLI::App& app) {
     cmd->add_flag("--ascii", args->ascii, "Write ASCII PLY / PCD instead of binary");
     cmd->callback([args] {
       const Args& a = *args;
+      FlagChecks()
+          .NonNegative("--voxel", a.voxel, " (0 = off)")
+          .NonNegative("--radius", a.radius, " (0 = off)")
+          .NonNegative("--normals", a.normals_radius, " (0 = off)")
+          .IntRange("--min-neighbours", a.min_neighbours, 0, 1 << 30)
+          .IntRange("--max-nn", a.max_nn, 3, 1 << 20)
+          .ThrowIfAny();
       cloud::FormatFromExtension(a.output, {cloud::FileFormat::kPly, cloud::FileFormat::kPcd, cloud::FileFormat::kGlb});
       cloud::PointCloud c = cloud::ReadCloudFile(a.input);
       spdlog::info("read {} ({} points)", a.input, c.size());
       if (a.voxel > 0) {
-        c = cloud::VoxelDownsample(c, {a.voxel});
+        c = OnInput(a.input, Step("--voxel", a.voxel), [&] { return cloud::VoxelDownsample(c, {a.voxel}); });
         spdlog::info("voxel {}: {} points", a.voxel, c.size());
       }
       if (a.radius > 0) {
-        c = cloud::RemoveRadiusOutliers(c, {a.radius, a.min_neighbours});
+        c = OnInput(a.input, Step("--radius", a.radius), [&] { return cloud::RemoveRadiusOutliers(c, {a.radius, a.min_neighbours}); });
         spdlog::info("radius outliers ({}, {}): {} points kept", a.min_neighbours, a.radius, c.size());
       }
       if (a.normals_radius > 0) {
         cloud::NormalOptions no;
         no.radius = a.normals_radius;
         no.max_neighbours = a.max_nn;
-        c.normals = cloud::EstimateNormals(c, no);
+        c.normals = OnInput(a.input, Step("--normals", a.normals_radius), [&] { return cloud::EstimateNormals(c, no); });
       }
       WriteCloud(a.output, c, a.ascii);
     });
@@ -427,11 +576,14 @@ void RegisterCloudCommands(CLI::App& app) {
       if (a.draco && format != cloud::FileFormat::kGlb) throw OptionsError("--draco needs a .glb output");
       cloud::PoissonOptions po = a.poisson;
       if (!a.sensor.empty()) po.sensor_position = ParseVector3(a.sensor, "--sensor");
+      FlagChecks checks;
+      CheckPoissonFlags(checks, po, "");
+      checks.NonNegative("--normals-radius", po.normal_radius, " (0 = automatic)").ThrowIfAny();
       po.Check();
       const cloud::PointCloud c = cloud::ReadCloudFile(a.input);
       spdlog::info("read {} ({} points{}{})", a.input, c.size(), c.HasColors() ? ", colours" : "",
                    c.HasNormals() ? ", normals" : "");
-      WriteMesh(a.output, RunPoisson(c, po), a.ascii, a.draco);
+      WriteMesh(a.output, OnInput(a.input, "", [&] { return RunPoisson(c, po); }), a.ascii, a.draco);
     });
   }
   // measure
@@ -459,6 +611,12 @@ void RegisterCloudCommands(CLI::App& app) {
     cmd->add_option("-o,--output", args->output, "Report CSV (default: print to stdout)");
     cmd->callback([args] {
       const Args& a = *args;
+      FlagChecks()
+          .Positive("--snap", a.snap)
+          .Positive("--square", a.square)
+          .IntRange("--window", a.window, 0, 1000)
+          .IntRange("--max-span", a.max_span, 1, 1000)
+          .ThrowIfAny();
       std::vector<cloud::LengthPair> pairs;
       if (!a.left.empty()) {
         if (a.calib.empty()) throw OptionsError("--chessboard-left needs --calib");
@@ -485,6 +643,7 @@ void RegisterCloudCommands(CLI::App& app) {
         const std::vector<cv::Point2f> left = detect(a.left);
         if (!a.disparity.empty()) {
           const cv::Mat disparity = ReadDisparity(a.disparity);
+          RequireCalibratedSize(calib, a.calib, disparity, a.disparity);
           pairs = cloud::ChessboardSpanPairs(left, nullptr, &disparity, calib, mo);
         } else {
           const std::vector<cv::Point2f> right = detect(a.right);
@@ -497,14 +656,18 @@ void RegisterCloudCommands(CLI::App& app) {
           if (a.disparity.empty() || a.calib.empty()) throw OptionsError("pixel pairs need --disparity and --calib");
           const StereoCalibration calib = LoadStereoCalibration(a.calib);
           if (calib.Q.empty()) throw InputError(a.calib, "has no rectification (Q)");
-          pairs = cloud::PixelPairsTo3D(pairs, ReadDisparity(a.disparity), calib.Q, a.window);
+          const cv::Mat disparity = ReadDisparity(a.disparity);
+          RequireCalibratedSize(calib, a.calib, disparity, a.disparity);
+          pairs = cloud::PixelPairsTo3D(pairs, disparity, calib.Q, a.window);
         }
       } else {
         throw OptionsError("give --pairs CSV or --chessboard-left IMAGE");
       }
       cloud::PointCloud cloud;
       if (!a.cloud.empty()) cloud = cloud::ReadCloudFile(a.cloud);
-      const auto rows = cloud::MeasureLengths(pairs, a.cloud.empty() ? nullptr : &cloud, a.snap);
+      const auto rows = a.cloud.empty() ? cloud::MeasureLengths(pairs, nullptr, a.snap)
+                                        : OnInput(a.cloud, Step("--snap", a.snap),
+                                                  [&] { return cloud::MeasureLengths(pairs, &cloud, a.snap); });
       const auto summary = cloud::Summarise(rows);
       const std::string report = cloud::FormatLengthReport(rows, summary);
       if (a.output.empty()) {

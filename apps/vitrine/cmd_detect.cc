@@ -122,6 +122,8 @@ void AddEvalDetectCommand(CLI::App& app) {
     o.category_ids = ResolveClasses(a->classes, a->class_config, &gt);
     o.score_threshold = a->score;
     o.match_iou = a->iou;
+    o.ground_truth_name = a->gt;
+    o.detections_name = a->pred;
     auto r = eval::EvaluateDetections(gt, dets, o);
     fmt::print("{}", eval::FormatDetectionReport(r));
     if (!a->output.empty()) WriteFileAtomically(a->output, eval::DetectionReportToJson(r));

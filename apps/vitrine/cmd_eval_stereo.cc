@@ -101,6 +101,7 @@ void Run(const EvalStereoArgs& a) {
   }
   for (const std::string& spec : a.precomputed) methods.push_back(eval::ParsePrecomputedMethod(spec));
   if (methods.empty()) throw OptionsError("eval stereo: no method (use --method and/or --disp)");
+  if (a.threads < 0 || a.threads > 1024) throw OptionsError(fmt::format("--threads must be in [0, 1024], got {}", a.threads));
   if (a.threads > 0) cv::setNumThreads(a.threads);  // SGBM 3-way's stripes
 
   std::vector<fs::path> inputs(a.inputs.begin(), a.inputs.end());

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include <cmath>
 #include <opencv2/imgproc.hpp>
 
 #include "commands.h"
@@ -44,13 +45,50 @@ void RegisterRenderCommand(CLI::App& app) {
   cmd->add_flag("--no-texture", a->no_texture, "Textured mesh: show its vertex colours instead of the atlas");
   cmd->add_flag("--compare", a->compare, "Textured mesh: each view twice, vertex colours (left) and texture (right)");
   cmd->callback([a] {
+    // Each view is an image plus a z-buffer held at once: cap the sizes before allocating.
+    constexpr int kMaxSide = 16384;
+    constexpr double kMaxPixels = 1 << 27;  // all views together (~0.4 GB of BGR)
+    if (a->width < 1 || a->height < 1 || a->width > kMaxSide || a->height > kMaxSide) {
+      throw OptionsError(fmt::format("--width/--height must be in [1, {}], got {}x{}", kMaxSide, a->width, a->height));
+    }
     if (!(a->fov_deg > 1 && a->fov_deg < 170)) throw OptionsError("--fov must be in (1, 170) degrees");
+    for (double x : a->azimuths) {
+      if (!std::isfinite(x)) throw OptionsError(fmt::format("--azimuth: {} is not a finite angle", x));
+    }
+    for (double x : a->elevations) {
+      if (!std::isfinite(x)) throw OptionsError(fmt::format("--elevation: {} is not a finite angle", x));
+    }
+    for (double x : a->pose) {
+      if (!std::isfinite(x)) throw OptionsError(fmt::format("--pose: {} is not a finite number", x));
+    }
+    for (double x : a->intrinsics) {
+      if (!std::isfinite(x)) throw OptionsError(fmt::format("--intrinsics: {} is not a finite number", x));
+    }
+    if (!a->intrinsics.empty() && !(a->intrinsics[0] > 0 && a->intrinsics[1] > 0)) {
+      throw OptionsError("--intrinsics: fx and fy must be > 0");
+    }
+    if (a->point_radius < 0 || a->point_radius > 20) {
+      throw OptionsError(fmt::format("--point-radius must be in [0, 20] px, got {}", a->point_radius));
+    }
+    const double views_wide = static_cast<double>(a->pose.empty() ? a->azimuths.size() : 1) * (a->compare ? 2 : 1);
+    if (views_wide * a->width * a->height > kMaxPixels) {
+      throw OptionsError(fmt::format("--width/--height: {} view(s) of {}x{} make more than {:.0f} pixels", views_wide,
+                                     a->width, a->height, kMaxPixels));
+    }
     if (a->elevations.size() != 1 && a->elevations.size() != a->azimuths.size()) throw OptionsError("give one --elevation or one per --azimuth");
     Eigen::Vector3d up = a->up.back() == 'z' ? Eigen::Vector3d::UnitZ() : Eigen::Vector3d::UnitY();
     if (a->up.front() == '-') up = -up;
     const cloud::TexturedMesh textured = cloud::ReadTexturedMeshFile(a->input);
     const cloud::TriangleMesh& mesh = textured.mesh;
     if (mesh.vertices.empty()) throw InputError(a->input, "no vertices");
+    {
+      const cloud::Bounds b = mesh.ComputeBounds();
+      const double extent = (b.max.cast<double>() - b.min.cast<double>()).norm();
+      const double far = std::max(b.max.cast<double>().cwiseAbs().maxCoeff(), b.min.cast<double>().cwiseAbs().maxCoeff());
+      if (!(extent < 1e30) || !(far < 1e30)) {
+        throw InputError(a->input, fmt::format("coordinates reach {:.3g} (extent {:.3g}): too large to render", far, extent));
+      }
+    }
     const bool use_texture = textured.HasTexture() && !mesh.empty() && !a->no_texture;
     if (a->compare && !use_texture) throw OptionsError(fmt::format("--compare needs a textured mesh ({} has no texture atlas)", a->input));
     const double f = 0.5 * a->width / std::tan(0.5 * a->fov_deg * M_PI / 180);

@@ -63,6 +63,7 @@ void RunStereo(const StereoArgs& a) {
   }
   if (left.size() != right.size())
     throw InputError(a.right, fmt::format("is {}x{} but the left image is {}x{}", right.cols, right.rows, left.cols, left.rows));
+  stereo::CheckSElasInputs(left, right, options, a.left, a.right);
 
   const auto t0 = std::chrono::steady_clock::now();
   const stereo::SElasResult result = stereo::ComputeSElas(left, right, options);

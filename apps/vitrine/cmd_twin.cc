@@ -243,6 +243,9 @@ void RegisterYaw(CLI::App& app) {
     add_yaw_options(cmd);
     cmd->callback([=] {
       yo->segmentation = ParseSegmentation(*segmentation);
+      for (const double v : *box)
+        if (!std::isfinite(v)) throw OptionsError(fmt::format("--box needs finite numbers, got {}", v));
+      if ((*box)[2] <= 0 || (*box)[3] <= 0) throw OptionsError("--box: width and height must be > 0");
       const cv::Mat img = ReadImage(*image, 1);
       pose::PlaneCamera g;
       if (!camera->empty()) g = pose::ReadPlaneCamera(*camera);
@@ -273,6 +276,7 @@ void RegisterTwin(CLI::App& app) {
   cmd->add_option("--use-radius", to->use_radius, "An asset is in use while a person is this close (m)")->capture_default_str();
   cmd->add_option("-o,--output", *out, "Folder for changes.jsonl, twin.json, occupancy.png");
   cmd->callback([=] {
+    so->Check();  // before --desks sizes the grid
     twin::TwinOptions options = *to;
     if (!config->empty()) options.mobility = twin::LoadMobilityConfig(*config);
     if (!periods->empty()) {

@@ -62,5 +62,6 @@ void RegisterTwinCommands(CLI::App& app);       // mapping, yaw, twin
 void RegisterEvalStereoCommand(CLI::App& app);  // eval stereo
 void RegisterDetectCommands(CLI::App& app);     // detect, eval detect, dataset convert|filter
 void RegisterRenderCommand(CLI::App& app);      // render (pictures of clouds and meshes)
+void RegisterEvalTrajCommand(CLI::App& app);    // eval traj (ATE / RPE as evo)
 
 }  // namespace vitrine::app

@@ -102,40 +102,44 @@ TEST(CliAtomic, FailedCommandRemovesTheFoldersItCreated) {
   EXPECT_FALSE(fs::exists(dir / "a")) << "the failed command left the folder it created";
 }
 
-// Every leaf command against missing, empty and garbage files in the place of its main input.
+// Every leaf command against missing, empty and garbage files (named with the extensions the
+// command reads) and a folder in the place of its inputs.
 struct SweepCase {
   std::string name;
-  // {IN} is replaced by the bad input, {OUT} by an output path in the test folder.
+  std::vector<std::string> exts;  // extensions of the bad inputs tried
+  // {IN} is replaced by the bad input, {OUT} by the test's output folder.
   std::vector<std::string> args;
 };
 
+void PrintTo(const SweepCase& c, std::ostream* os) { *os << c.name; }
+
 std::vector<SweepCase> SweepCases() {
   return {
-      {"calibrate", {"calibrate", "--left", "{IN}", "--right", "{IN}", "-o", "{OUT}/c.yaml"}},
-      {"calibrate-composite", {"calibrate", "--composite", "{IN}", "-o", "{OUT}/c.yaml"}},
-      {"rectify", {"rectify", "--calib", "{IN}", "--left", "{IN}", "--right", "{IN}", "-o", "{OUT}/r"}},
-      {"split", {"split", "{IN}", "-o", "{OUT}/s"}},
-      {"stereo", {"stereo", "{IN}", "{IN}", "-o", "{OUT}/d.pfm"}},
-      {"eval-stereo", {"eval", "stereo", "{IN}", "--csv", "{OUT}/e.csv"}},
-      {"reconstruct-disparity", {"reconstruct", "--disparity", "{IN}", "--calib", "{IN}", "-o", "{OUT}/c.ply"}},
-      {"filter", {"filter", "{IN}", "-o", "{OUT}/f.ply", "--voxel", "0.01"}},
-      {"mesh", {"mesh", "{IN}", "-o", "{OUT}/m.ply"}},
-      {"reconstruct-depth", {"reconstruct", "--depth", "{IN}", "--intrinsics", "500,500,320,240", "-o", "{OUT}/c.ply"}},
-      {"measure", {"measure", "--cloud", "{IN}", "--pairs", "{IN}", "-o", "{OUT}/m.csv"}},
-      {"measure-chessboard", {"measure", "--chessboard-left", "{IN}", "--chessboard-right", "{IN}", "--calib", "{IN}", "-o", "{OUT}/m.csv"}},
-      {"render", {"render", "{IN}", "-o", "{OUT}/r.png"}},
-      {"detect", {"detect", "{IN}", "-o", "{OUT}/d.json"}},
-      {"eval-detect", {"eval", "detect", "--gt", "{IN}", "--pred", "{IN}", "-o", "{OUT}/e.json"}},
-      {"dataset-convert", {"dataset", "convert", "{IN}", "{OUT}/c.json"}},
-      {"dataset-filter", {"dataset", "filter", "{IN}", "-o", "{OUT}/f.json", "--classes", "chair"}},
-      {"survey-analyze", {"survey", "analyze", "{IN}", "-g", "{IN}", "-o", "{OUT}/s"}},
-      {"mapping-tum", {"mapping", "tum", "{IN}", "-o", "{OUT}/m.csv"}},
-      {"mapping-fit", {"mapping", "fit", "--csv", "{IN}", "-o", "{OUT}/m.json"}},
-      {"mapping-predict", {"mapping", "predict", "--model-file", "{IN}", "--csv", "{IN}", "-o", "{OUT}/p.csv"}},
-      {"mapping-eval", {"mapping", "eval", "--csv", "{IN}", "--table", "{OUT}/m.md"}},
-      {"yaw-estimate", {"yaw", "estimate", "{IN}", "--box", "1", "1", "10", "10", "-o", "{OUT}/y.png"}},
-      {"render-pose", {"render", "{IN}", "-o", "{OUT}/r.png", "--width", "64", "--height", "48"}},
-      {"twin-run", {"twin", "run", "--source", "{IN}", "-o", "{OUT}/t"}},
+      {"calibrate", {".png", ".jpg"}, {"calibrate", "--left", "{IN}", "--right", "{IN}", "-o", "{OUT}/c.yaml"}},
+      {"calibrate_composite", {".png"}, {"calibrate", "--composite", "{IN}", "-o", "{OUT}/c.yaml"}},
+      {"rectify", {".yaml"}, {"rectify", "--calib", "{IN}", "--left", "{IN}", "--right", "{IN}", "-o", "{OUT}/r"}},
+      {"split", {".png"}, {"split", "{IN}", "-o", "{OUT}/s"}},
+      {"stereo", {".png", ".jpg"}, {"stereo", "{IN}", "{IN}", "-o", "{OUT}/d.pfm"}},
+      {"eval_stereo", {".json"}, {"eval", "stereo", "{IN}", "--csv", "{OUT}/e.csv"}},
+      {"reconstruct_disparity", {".pfm", ".yaml"}, {"reconstruct", "--disparity", "{IN}", "--calib", "{IN}", "-o", "{OUT}/c.ply"}},
+      {"reconstruct_depth", {".png"}, {"reconstruct", "--depth", "{IN}", "--intrinsics", "500,500,320,240", "-o", "{OUT}/c.ply"}},
+      {"filter", {".ply", ".pcd"}, {"filter", "{IN}", "-o", "{OUT}/f.ply", "--voxel", "0.01"}},
+      {"mesh", {".ply", ".pcd"}, {"mesh", "{IN}", "-o", "{OUT}/m.ply"}},
+      {"measure", {".ply", ".csv"}, {"measure", "--cloud", "{IN}", "--pairs", "{IN}", "-o", "{OUT}/m.csv"}},
+      {"measure_chessboard", {".png", ".yaml"},
+       {"measure", "--chessboard-left", "{IN}", "--chessboard-right", "{IN}", "--calib", "{IN}", "-o", "{OUT}/m.csv"}},
+      {"render", {".ply", ".glb"}, {"render", "{IN}", "-o", "{OUT}/r.png", "--width", "64", "--height", "48"}},
+      {"detect", {".jpg", ".mp4"}, {"detect", "{IN}", "-o", "{OUT}/d.json"}},
+      {"eval_detect", {".json"}, {"eval", "detect", "--gt", "{IN}", "--pred", "{IN}", "-o", "{OUT}/e.json"}},
+      {"dataset_convert", {".json", ".xml"}, {"dataset", "convert", "{IN}", "{OUT}/c.json"}},
+      {"dataset_filter", {".json"}, {"dataset", "filter", "{IN}", "-o", "{OUT}/f.json", "--classes", "chair"}},
+      {"survey_analyze", {".csv", ".yaml"}, {"survey", "analyze", "{IN}", "-g", "{IN}", "-o", "{OUT}/s"}},
+      {"mapping_tum", {".txt"}, {"mapping", "tum", "{IN}", "-o", "{OUT}/m.csv"}},
+      {"mapping_fit", {".csv"}, {"mapping", "fit", "--csv", "{IN}", "-o", "{OUT}/m.json"}},
+      {"mapping_predict", {".json", ".csv"}, {"mapping", "predict", "--model-file", "{IN}", "--csv", "{IN}", "-o", "{OUT}/p.csv"}},
+      {"mapping_eval", {".csv"}, {"mapping", "eval", "--csv", "{IN}", "--table", "{OUT}/m.md"}},
+      {"yaw_estimate", {".png"}, {"yaw", "estimate", "{IN}", "--box", "1", "1", "10", "10", "-o", "{OUT}/y.png"}},
+      {"twin_run", {".mp4", ".png"}, {"twin", "run", "--source", "{IN}", "-o", "{OUT}/t"}},
   };
 }
 
@@ -150,14 +154,16 @@ std::vector<std::string> Fill(const std::vector<std::string>& args, const std::s
   return filled;
 }
 
-TEST(CliSweep, EveryCommandRefusesMissingEmptyAndGarbageInputsCleanly) {
+class CliSweep : public ::testing::TestWithParam<SweepCase> {};
+
+TEST_P(CliSweep, RefusesMissingEmptyAndGarbageInputsCleanly) {
+  const SweepCase& c = GetParam();
   TempDir dir;
   const fs::path out = dir / "out";
   fs::create_directories(out);
   WriteBytes(out / "keep.txt", "existing output");
-  // Bad inputs, each under a name with the extensions the commands look at.
   std::vector<fs::path> bad;
-  for (const std::string ext : {".png", ".jpg", ".ply", ".pcd", ".yaml", ".json", ".csv", ".txt", ".xml", ".pfm"}) {
+  for (const std::string& ext : c.exts) {
     bad.push_back(dir / ("missing" + ext));
     WriteBytes(dir / ("empty" + ext), "");
     bad.push_back(dir / ("empty" + ext));
@@ -170,22 +176,23 @@ TEST(CliSweep, EveryCommandRefusesMissingEmptyAndGarbageInputsCleanly) {
   fs::create_directories(dir / "a_folder");
   bad.push_back(dir / "a_folder");
   const DirSnapshot before(out);
-  for (const SweepCase& c : SweepCases()) {
-    for (const fs::path& in : bad) {
-      SCOPED_TRACE(c.name + " on " + in.filename().string());
-      const RunResult r = RunVitrine(Fill(c.args, in.string(), out.string()), 60, 4096);
-      EXPECT_FALSE(r.timed_out) << r.command;
-      EXPECT_EQ(r.signal, 0) << r.command << "\n" << r.err;
-      EXPECT_TRUE(r.exit_code == 2 || r.exit_code == 3) << r.command << " exited " << r.exit_code << "\n" << r.err;
-      // The message names the bad input (or, for an option problem, a flag).
-      const bool names_input = r.err.find(in.filename().string()) != std::string::npos;
-      const bool names_flag = r.exit_code == 3 && r.err.find("--") != std::string::npos;
-      EXPECT_TRUE(names_input || names_flag) << r.command << "\nstderr: " << r.err;
-      EXPECT_EQ(r.err.find("internal error"), std::string::npos) << r.command << "\n" << r.err;
-    }
+  for (const fs::path& in : bad) {
+    SCOPED_TRACE(c.name + " on " + in.filename().string());
+    const RunResult r = RunVitrine(Fill(c.args, in.string(), out.string()), 60, 4096);
+    EXPECT_FALSE(r.timed_out) << r.command;
+    EXPECT_EQ(r.signal, 0) << r.command << "\n" << r.err;
+    EXPECT_TRUE(r.exit_code == 2 || r.exit_code == 3) << r.command << " exited " << r.exit_code << "\n" << r.err;
+    // The message names the bad input (or, for an option problem, a flag).
+    const bool names_input = r.err.find(in.filename().string()) != std::string::npos;
+    const bool names_flag = r.exit_code == 3 && r.err.find("--") != std::string::npos;
+    EXPECT_TRUE(names_input || names_flag) << r.command << "\nstderr: " << r.err;
+    EXPECT_EQ(r.err.find("internal error"), std::string::npos) << r.command << "\n" << r.err;
   }
   EXPECT_EQ(before.DiffTo(DirSnapshot(out)), "");
 }
+
+INSTANTIATE_TEST_SUITE_P(EveryCommand, CliSweep, ::testing::ValuesIn(SweepCases()),
+                         [](const ::testing::TestParamInfo<SweepCase>& info) { return info.param.name; });
 
 }  // namespace
 }  // namespace vitrine::clitest

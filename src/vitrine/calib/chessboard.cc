@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -12,9 +13,12 @@ namespace vitrine::calib {
 
 void BoardSpec::Check() const {
   ProblemList p("chessboard");
-  p.Require(inner_corners.width >= 2 && inner_corners.height >= 2, "board needs at least 2x2 inner corners");
-  p.Require(inner_corners.width != inner_corners.height, "a square board (NxN corners) has an ambiguous orientation");
-  p.Require(square_size > 0, "square size must be positive");
+  p.Require(inner_corners.width >= 2 && inner_corners.height >= 2 && inner_corners.width <= kMaxBoardCorners &&
+                inner_corners.height <= kMaxBoardCorners,
+            fmt::format("--board needs 2 to {} inner corners each way, got {}x{}", kMaxBoardCorners, inner_corners.width,
+                        inner_corners.height));
+  p.Require(inner_corners.width != inner_corners.height, "--board: a square board (NxN corners) has an ambiguous orientation");
+  p.Require(std::isfinite(square_size) && square_size > 0, fmt::format("--square must be positive and finite, got {}", square_size));
   p.ThrowIfAny();
 }
 
@@ -46,7 +50,8 @@ BoardSpec ParseBoardSpec(const std::string& corners, double square_size) {
 
 void ChessboardOptions::Check() const {
   ProblemList p("chessboard options");
-  p.Require(subpix_half_window >= 1 && subpix_half_window <= 50, "subpix_half_window must be in [1, 50]");
+  p.Require(subpix_half_window >= 1 && subpix_half_window <= 50,
+            fmt::format("--subpix-window must be in [1, 50], got {}", subpix_half_window));
   p.ThrowIfAny();
 }
 

@@ -6,6 +6,9 @@
 
 namespace vitrine::calib {
 
+// Most inner corners along a board side (a bound on the points a board spec allocates).
+constexpr int kMaxBoardCorners = 200;
+
 struct BoardSpec {
   cv::Size inner_corners{9, 6};  // corners per row x per column
   double square_size = 1.0;      // in the unit the calibration should use (e.g. metres)

@@ -8,7 +8,7 @@ namespace vitrine::calib {
 
 void CompositeOptions::Check() const {
   ProblemList p("composite options");
-  p.Require(split_at == -1 || split_at > 0, "split_at must be -1 (middle) or a positive column/row");
+  p.Require(split_at == -1 || split_at > 0, fmt::format("--split-at must be -1 (the middle) or a positive column/row, got {}", split_at));
   p.ThrowIfAny();
 }
 

@@ -53,10 +53,13 @@ void StereoCalibrationOptions::Check() const {
   board.Check();
   detection.Check();
   ProblemList p("calibration options");
-  p.Require(min_views >= 3, "min_views must be at least 3");
-  p.Require(rectify_alpha == -1 || (rectify_alpha >= 0 && rectify_alpha <= 1), "rectify_alpha must be -1 or in [0, 1]");
+  p.Require(min_views >= 3, fmt::format("--min-views must be at least 3, got {}", min_views));
+  p.Require(rectify_alpha == -1 || (rectify_alpha >= 0 && rectify_alpha <= 1),
+            fmt::format("--alpha must be -1 or in [0, 1], got {}", rectify_alpha));
   p.Require(warn_rms_px > 0 && warn_epipolar_px > 0, "warning thresholds must be positive");
-  p.Require(max_view_rms_px >= 0, "max view RMS must be >= 0 (0: keep every pair)");
+  p.Require(threads >= 0 && threads <= 1024, fmt::format("--threads must be in [0, 1024] (0: all cores), got {}", threads));
+  p.Require(std::isfinite(max_view_rms_px) && max_view_rms_px >= 0,
+            fmt::format("--max-view-rms must be >= 0 (0: keep every pair), got {}", max_view_rms_px));
   p.ThrowIfAny();
 }
 

@@ -121,8 +121,11 @@ PointCloud VoxelDownsample(const PointCloud& cloud, const VoxelDownsampleOptions
   // Open3D: origin = min_bound - voxel/2, index = floor((p - origin) / voxel), all in double.
   const Eigen::Vector3d origin = b.min.cast<double>() - Eigen::Vector3d::Constant(vs * 0.5);
   const Eigen::Vector3d extent = (b.max.cast<double>() - origin) / vs;
-  if (extent.maxCoeff() >= static_cast<double>(kMaxCellIndex)) {
-    throw OptionsError("voxel_size too small for the cloud's extent");
+  if (!(extent.maxCoeff() < static_cast<double>(kMaxCellIndex))) {
+    const Eigen::Vector3f size = b.max - b.min;
+    throw InputError("point cloud", fmt::format("its extent ({:.3g} x {:.3g} x {:.3g}) spans more than {} voxels of {:.3g} "
+                                                "along an axis: the voxel size is too small for the cloud's extent",
+                                                size.x(), size.y(), size.z(), kMaxCellIndex, vs));
   }
   const std::size_t n = cloud.size();
   const bool has_c = cloud.HasColors(), has_n = cloud.HasNormals();

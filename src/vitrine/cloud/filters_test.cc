@@ -181,5 +181,47 @@ TEST(Normals, MatchOpen3DAndOrientTowardsViewpoint) {
   for (std::size_t i = 0; i < scalar.size(); ++i) ASSERT_EQ(scalar[i], oriented[i]) << i;
 }
 
+
+// A plane of points around 1e20 with a radius that holds them all: the squared radius is +inf
+// in float, which used to select the AVX2 kernels' +inf padding too and overrun their buffers
+// (heap corruption; AddressSanitizer reports it).
+TEST(Normals, HugeCoordinatesAndRadiusGiveThePlaneNormalOnBothKernels) {
+  PointCloud cloud;
+  for (int i = 0; i < 40; ++i) {
+    for (int j = 0; j < 40; ++j) cloud.points.emplace_back(1e20f + i * 1e18f, 1e20f + j * 1e18f, 3e20f);
+  }
+  // 1601 candidates: the last vector of 8 holds 7 padding slots, which +inf padding let through.
+  cloud.points.emplace_back(1.5e20f, 1.5e20f, 3e20f);
+  NormalOptions opt;
+  opt.radius = 1e21;
+  opt.max_neighbours = 30;
+  for (bool simd : {true, false}) {
+    opt.simd = simd;
+    const auto normals = EstimateNormals(cloud, opt);
+    ASSERT_EQ(normals.size(), cloud.size());
+    for (std::size_t i = 0; i < normals.size(); ++i) ASSERT_NEAR(std::abs(normals[i].z()), 1.0f, 1e-4f) << i << " simd " << simd;
+  }
+}
+
+TEST(Filters, GridsTooFineForTheExtentAreInputErrorsNotUndefinedCasts) {
+  PointCloud cloud;
+  cloud.points = {{0, 0, 0}, {1, 1, 1}, {1e6f, 0, 0}};
+  // A voxel / radius whose grid would need more than 2^20 cells per axis names the extent.
+  try {
+    VoxelDownsample(cloud, {1e-9});
+    ADD_FAILURE() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("too small for the cloud's extent"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(RemoveRadiusOutliers(cloud, {1e-9, 2}), InputError);
+  NormalOptions no;
+  no.radius = 1e-9;
+  EXPECT_THROW(EstimateNormals(cloud, no), InputError);
+  // A denormal radius makes 1 / cell infinite and 0 * inf NaN: refused too, not cast to int.
+  EXPECT_THROW(RemoveRadiusOutliers(cloud, {1e-320, 2}), InputError);
+  no.radius = 1e-320;
+  EXPECT_THROW(EstimateNormals(cloud, no), InputError);
+}
+
 }  // namespace
 }  // namespace vitrine::cloud

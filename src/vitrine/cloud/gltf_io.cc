@@ -352,7 +352,7 @@ struct GlbFile {
   std::string_view bin;
 };
 
-GlbFile ParseGlbContainer(const std::string& data, const std::string& name) {
+GlbFile ParseGlbContainer(std::string_view data, const std::string& name) {
   auto u32 = [&](std::size_t at) {
     std::uint32_t v;
     std::memcpy(&v, data.data() + at, 4);
@@ -428,8 +428,7 @@ std::vector<double> ReadAccessor(const GlbFile& f, std::size_t index, int* compo
 
 std::uint8_t UnitToByte(double v) { return static_cast<std::uint8_t>(std::clamp(std::lround(v * 255.0), 0L, 255L)); }
 
-TexturedMesh ReadGlbImpl(const fs::path& path, const std::string& name) {
-  const std::string data = ReadFile(path);
+TexturedMesh ParseGlbImpl(std::string_view data, const std::string& name, const fs::path& base_dir) {
   const GlbFile f = ParseGlbContainer(data, name);
   const auto& meshes = f.j.at("meshes");
   if (meshes.empty() || meshes[0].at("primitives").size() != 1) {
@@ -535,8 +534,8 @@ TexturedMesh ReadGlbImpl(const fs::path& path, const std::string& name) {
       } else {
         const std::string uri = image.at("uri").get<std::string>();
         if (uri.rfind("data:", 0) == 0) throw InputError(name, "data: URI images are not read");
-        out.atlas = cv::imread((path.parent_path() / uri).string(), cv::IMREAD_COLOR);
-        if (out.atlas.empty()) throw InputError((path.parent_path() / uri).string(), "texture image missing or unreadable");
+        out.atlas = cv::imread((base_dir / uri).string(), cv::IMREAD_COLOR);
+        if (out.atlas.empty()) throw InputError((base_dir / uri).string(), "texture image missing or unreadable");
       }
     }
   }
@@ -546,10 +545,11 @@ TexturedMesh ReadGlbImpl(const fs::path& path, const std::string& name) {
 
 }  // namespace
 
-TexturedMesh ReadGlbMesh(const fs::path& path) {
-  const std::string name = path.string();
+TexturedMesh ReadGlbMesh(const fs::path& path) { return ParseGlbMesh(ReadFile(path), path.string(), path.parent_path()); }
+
+TexturedMesh ParseGlbMesh(std::string_view data, const std::string& name, const fs::path& base_dir) {
   try {
-    return ReadGlbImpl(path, name);
+    return ParseGlbImpl(data, name, base_dir);
   } catch (const nlohmann::json::exception& e) {
     throw InputError(name, fmt::format("malformed glTF JSON: {}", e.what()));
   }

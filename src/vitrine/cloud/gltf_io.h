@@ -25,6 +25,9 @@
 // ReadGlbMesh reads such files back (ours, or others with one triangle primitive: float
 // positions/normals/texcoords, normalised or float colours, any index type, Draco, an embedded
 // or relative-file base-colour image); node transforms are ignored.
+#include <string>
+#include <string_view>
+
 #include "vitrine/cloud/point_cloud.h"
 #include "vitrine/core/file_util.h"
 
@@ -53,5 +56,7 @@ void WriteGlb(const fs::path& path, const TexturedMesh& mesh, const GlbOptions& 
 // The first mesh's triangle primitive; the result has no uvs/atlas when the file has no texture.
 // Throws InputError naming the file when it is not a GLB or holds something this reader skips.
 TexturedMesh ReadGlbMesh(const fs::path& path);
+// The same, from the file's bytes (`name` in messages; a texture file is looked up in `base_dir`).
+TexturedMesh ParseGlbMesh(std::string_view data, const std::string& name, const fs::path& base_dir);
 
 }  // namespace vitrine::cloud

@@ -37,8 +37,10 @@ double ParseNumber(const std::string& s, const std::string& where) {
 
 }  // namespace
 
-LengthPairs ReadLengthPairsCsv(const fs::path& path) {
-  std::stringstream in(ReadFile(path));
+LengthPairs ReadLengthPairsCsv(const fs::path& path) { return ParseLengthPairsCsv(ReadFile(path), path.string()); }
+
+LengthPairs ParseLengthPairsCsv(const std::string& text, const std::string& name) {
+  std::stringstream in(text);
   std::string line;
   std::vector<std::string> header;
   int line_no = 0;
@@ -53,13 +55,13 @@ LengthPairs ReadLengthPairsCsv(const fs::path& path) {
   if (header == uv) {
     result.pixels = true;
   } else if (header != xyz) {
-    throw InputError(path.string(), "header must be 'label,x1,y1,z1,x2,y2,z2,true' or 'label,u1,v1,u2,v2,true'");
+    throw InputError(name, "header must be 'label,x1,y1,z1,x2,y2,z2,true' or 'label,u1,v1,u2,v2,true'");
   }
   while (std::getline(in, line)) {
     ++line_no;
     if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
     const auto cells = SplitCsv(line);
-    const std::string where = fmt::format("{}:{}", path.string(), line_no);
+    const std::string where = fmt::format("{}:{}", name, line_no);
     if (cells.size() != header.size()) throw InputError(where, fmt::format("{} columns, expected {}", cells.size(), header.size()));
     LengthPair p;
     p.label = cells[0];
@@ -76,7 +78,7 @@ LengthPairs ReadLengthPairsCsv(const fs::path& path) {
     if (!(p.true_length > 0)) throw InputError(where, "true length must be > 0");
     result.pairs.push_back(std::move(p));
   }
-  if (result.pairs.empty()) throw InputError(path.string(), "no pairs");
+  if (result.pairs.empty()) throw InputError(name, "no pairs");
   return result;
 }
 

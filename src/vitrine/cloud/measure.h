@@ -41,6 +41,8 @@ struct LengthSummary {
 
 // Throws InputError naming the file and line for malformed content.
 LengthPairs ReadLengthPairsCsv(const fs::path& path);
+// The same, from the file's text (`name` is used in error messages).
+LengthPairs ParseLengthPairsCsv(const std::string& text, const std::string& name);
 
 // Measures 3D pairs; with `cloud`, ends are snapped to the centroid of its points within
 // `snap_radius` (InputError naming the pair when there are none).

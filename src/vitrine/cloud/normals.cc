@@ -1,5 +1,7 @@
 #include "vitrine/cloud/normals.h"
 
+#include <fmt/format.h>
+
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <array>
@@ -131,7 +133,9 @@ namespace {
 
 // The normal search's candidates of one run of points, copied out of the grid into
 // contiguous arrays: the kernels below then run over one long array instead of many short
-// column runs. Eight +inf slots follow the last candidate, so whole vectors can be read.
+// column runs. Eight NaN slots follow the last candidate, so whole vectors can be read: their
+// distances are NaN, which no bound selects (an +inf padding would be selected by an +inf
+// bound, as a radius beyond sqrt(FLT_MAX) gives, and overrun the compacted arrays).
 struct Candidates {
   std::vector<float> x, y, z;
   std::vector<std::uint32_t> id;  // the point's index in the grid's order
@@ -141,7 +145,7 @@ struct Candidates {
   void Gather(const float* X, const float* Y, const float* Z, const std::vector<RangeT>& ranges) {
     size = 0;
     for (const auto& r : ranges) size += r.end - r.begin;
-    constexpr float kInf = std::numeric_limits<float>::infinity();
+    constexpr float kPad = std::numeric_limits<float>::quiet_NaN();
     x.resize(size + 8);
     y.resize(size + 8);
     z.resize(size + 8);
@@ -156,9 +160,9 @@ struct Candidates {
       for (std::uint32_t j = 0; j < n; ++j) dst[j] = r.begin + j;
       t += n;
     }
-    std::fill_n(x.begin() + static_cast<std::ptrdiff_t>(size), 8, kInf);
-    std::fill_n(y.begin() + static_cast<std::ptrdiff_t>(size), 8, kInf);
-    std::fill_n(z.begin() + static_cast<std::ptrdiff_t>(size), 8, kInf);
+    std::fill_n(x.begin() + static_cast<std::ptrdiff_t>(size), 8, kPad);
+    std::fill_n(y.begin() + static_cast<std::ptrdiff_t>(size), 8, kPad);
+    std::fill_n(z.begin() + static_cast<std::ptrdiff_t>(size), 8, kPad);
     std::fill_n(id.begin() + static_cast<std::ptrdiff_t>(size), 8, 0u);
   }
 };
@@ -188,7 +192,7 @@ void LadderDistancesScalar(const Candidates& c, float px, float py, float pz, co
 
 #ifdef VITRINE_CLOUD_X86
 // No FMA on purpose: the same rounding as the scalar kernel, so both pick the same candidates.
-// The +inf padding counts nowhere.
+// The NaN padding counts nowhere.
 __attribute__((target("avx2"))) void LadderDistancesAvx2(const Candidates& c, float px, float py, float pz, const float* bound,
                                                         float* d2, std::uint32_t* within) {
   static_assert(kLadderSteps == 6);
@@ -374,7 +378,7 @@ __attribute__((target("avx2"))) void KeysAvx2(const Selected& s, std::size_t kep
     const __m256i f = _mm256_cvtepu32_epi64(_mm_castps_si128(_mm256_cvtpd_ps(e2)));
     const __m256i id = _mm256_cvtepu32_epi64(_mm_loadu_si128(reinterpret_cast<const __m128i*>(s.id.data() + t)));
     const __m256i key = _mm256_or_si256(_mm256_slli_epi64(f, 32), id);
-    const __m256i in = _mm256_castpd_si256(_mm256_cmp_pd(e2, vr2, _CMP_LT_OQ));  // +inf padding: never in
+    const __m256i in = _mm256_castpd_si256(_mm256_cmp_pd(e2, vr2, _CMP_LT_OQ));  // NaN padding: never in
     const __m256i sure = _mm256_cmpgt_epi64(vsure, key);
     const int mn = _mm256_movemask_pd(_mm256_castsi256_pd(_mm256_and_si256(in, sure)));
     const int mb = _mm256_movemask_pd(_mm256_castsi256_pd(_mm256_andnot_si256(sure, in)));
@@ -481,8 +485,15 @@ class ColumnGrid {
     oy_ = lo.y();
     std::vector<std::uint64_t> keys(n);
     for (std::size_t i = 0; i < n; ++i) {
-      const std::int64_t cx = CellX(points[i].x()), cy = CellY(points[i].y());
-      if (cx >= kMaxCellIndex || cy >= kMaxCellIndex) throw OptionsError("neighbour search radius too small for the cloud's extent");
+      // In double, before any integer conversion: a tiny cell or a huge extent gives quotients
+      // far beyond int range (or inf), whose conversion would be undefined.
+      const double cx = std::floor((static_cast<double>(points[i].x()) - ox_) * inv_cell_);
+      const double cy = std::floor((static_cast<double>(points[i].y()) - oy_) * inv_cell_);
+      if (!(cx < kMaxCellIndex && cy < kMaxCellIndex)) {
+        throw InputError("point cloud", fmt::format("its x/y extent spans more than {} search cells of {:.3g} (half the "
+                                                    "normal radius): the radius is too small for the cloud's extent",
+                                                    kMaxCellIndex, cell));
+      }
       keys[i] = ColumnKey(static_cast<int>(cx), static_cast<int>(cy));
     }
     CellBins bins = BinByCell(keys, columns_);
@@ -574,8 +585,6 @@ class ColumnGrid {
   }
 
  private:
-  std::int64_t CellX(float x) const { return static_cast<std::int64_t>(std::floor((static_cast<double>(x) - ox_) * inv_cell_)); }
-  std::int64_t CellY(float y) const { return static_cast<std::int64_t>(std::floor((static_cast<double>(y) - oy_) * inv_cell_)); }
   static std::uint64_t ColumnKey(int cx, int cy) { return (static_cast<std::uint64_t>(cx) << 32) | static_cast<std::uint32_t>(cy); }
 
   double cell_, inv_cell_;
@@ -683,7 +692,7 @@ __attribute__((always_inline)) inline void NormalsChunk(const NormalsJob& job, i
           if constexpr (kAvx2) {
 #ifdef VITRINE_CLOUD_X86
             kept = SelectCompactAvx2(*cand, d2.data(), bound[step], sel_pts);
-            std::fill_n(sel_pts.x.begin() + static_cast<std::ptrdiff_t>(kept), 4, std::numeric_limits<float>::infinity());
+            std::fill_n(sel_pts.x.begin() + static_cast<std::ptrdiff_t>(kept), 4, std::numeric_limits<float>::quiet_NaN());
 #endif
           } else {
             kept = SelectCompactScalar(*cand, d2.data(), bound[step], sel_pts);

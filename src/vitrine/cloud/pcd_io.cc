@@ -425,6 +425,27 @@ PointCloud ParsePcd(std::string_view content, const std::string& name, PcdInfo* 
       });
       ++got;
     }
+    // More data lines than POINTS: the header claims too few points.
+    const std::string_view rest = body.substr(std::min(pos, body.size()));
+    if (!std::all_of(rest.begin(), rest.end(), [](char c) { return std::isspace(static_cast<unsigned char>(c)); })) {
+      throw InputError(name, fmt::format("data after the {} points the header declares (does POINTS claim too few?)", h.points));
+    }
+  }
+  // Likewise for binary data (a final line break aside).
+  std::size_t used = body.size();
+  if (h.format == DataFormat::kBinary) used = h.points * h.record_bytes;
+  if (h.format == DataFormat::kBinaryCompressed) {  // body holds at least the two size words (checked above)
+    std::uint32_t packed = 0;
+    std::memcpy(&packed, body.data(), 4);
+    used = 8 + static_cast<std::size_t>(packed);
+  }
+  if (used < body.size()) {
+    const std::string_view rest = body.substr(used);
+    const bool line_break = rest.size() <= 2 && std::all_of(rest.begin(), rest.end(), [](char c) { return c == '\n' || c == '\r'; });
+    if (!line_break) {
+      throw InputError(name, fmt::format("{} bytes of data after the {} points the header declares (does POINTS claim too few?)",
+                                         rest.size(), h.points));
+    }
   }
   if (info) {
     info->width = h.width;

@@ -239,5 +239,18 @@ TEST(Pcd, CorruptCompressedDataIsRejected) {
   }
 }
 
+
+TEST(Pcd, DataBeyondTheDeclaredPointsIsRefused) {
+  const std::string head = "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nHEIGHT 1\nPOINTS 1\n";
+  EXPECT_EQ(ErrorOf(head + "DATA ascii\n1 2 3\n\n"), "(no error)");
+  EXPECT_NE(ErrorOf(head + "DATA ascii\n1 2 3\n4 5 6\n").find("data after the 1 points"), std::string::npos);
+  const std::string one(12, '\0');
+  EXPECT_EQ(ErrorOf(head + "DATA binary\n" + one), "(no error)");
+  EXPECT_EQ(ErrorOf(head + "DATA binary\n" + one + "\n"), "(no error)");
+  const std::string message = ErrorOf(head + "DATA binary\n" + one + one);
+  EXPECT_NE(message.find("12 bytes of data after the 1 points"), std::string::npos) << message;
+  EXPECT_EQ(message.rfind("f.pcd", 0), 0u) << message;
+}
+
 }  // namespace
 }  // namespace vitrine::cloud

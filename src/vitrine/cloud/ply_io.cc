@@ -175,6 +175,7 @@ class Reader {
     return 0;
   }
   std::size_t remaining() const { return data_.size() - pos_; }
+  std::string_view rest() const { return data_.substr(pos_); }
   [[noreturn]] void Fail(const std::string& problem) const { throw InputError(name_, problem); }
 
  private:
@@ -437,6 +438,17 @@ TriangleMesh ParsePlyImpl(std::string_view content, const std::string& name, Ply
     }
   }
   if (!seen_vertex) throw InputError(name, "PLY file has no vertex element");
+  // Data after the last element means the header claims fewer items than the file holds
+  // (or declares the wrong properties): refuse it rather than silently drop the rest. A
+  // binary file may end with a line break; ASCII data may end with any white space.
+  const std::string_view rest = reader.rest();
+  const bool blank = std::all_of(rest.begin(), rest.end(), [](char c) { return std::isspace(static_cast<unsigned char>(c)); });
+  if (!blank || (*format != Format::kAscii && rest.size() > 2)) {
+    std::string counts;
+    for (const Element& e : elements) counts += fmt::format("{}{} {}", counts.empty() ? "" : ", ", e.count, e.name);
+    throw InputError(name, fmt::format("{} bytes of data after the {} the header declares (does it claim too few items?)",
+                                       rest.size(), counts));
+  }
   return mesh;
 }
 
@@ -482,9 +494,12 @@ void WritePly(const fs::path& path, const TexturedMesh& mesh, bool binary) {
 }
 
 TexturedMesh ReadPlyTexturedMesh(const fs::path& path) {
-  const std::string content = ReadFile(path);
+  return ParsePlyTexturedMesh(ReadFile(path), path.string(), path.parent_path());
+}
+
+TexturedMesh ParsePlyTexturedMesh(std::string_view content, const std::string& name, const fs::path& base_dir) {
   PlyTexture tex;
-  TriangleMesh mesh = ParsePlyImpl(content, path.string(), &tex);
+  TriangleMesh mesh = ParsePlyImpl(content, name, &tex);
   TexturedMesh out;
   if (!tex.has_texcoords || tex.file.empty()) {
     out.mesh = std::move(mesh);
@@ -518,7 +533,7 @@ TexturedMesh ReadPlyTexturedMesh(const fs::path& path) {
       m.triangles[t][k] = nodes[node].vertex;
     }
   }
-  out.atlas = ReadImage(path.parent_path() / tex.file, 1 /* cv::IMREAD_COLOR */);
+  out.atlas = ReadImage(base_dir / tex.file, 1 /* cv::IMREAD_COLOR */);
   return out;
 }
 

@@ -39,5 +39,7 @@ TriangleMesh ParsePly(std::string_view content, const std::string& name);
 // per distinct UV, source_vertices = the file's vertex); a PLY without them gives the plain
 // mesh (no uvs, no atlas). The texture file is read relative to the PLY's folder.
 TexturedMesh ReadPlyTexturedMesh(const fs::path& path);
+// The same, from the file's bytes (`name` in messages; the texture file is read from `base_dir`).
+TexturedMesh ParsePlyTexturedMesh(std::string_view content, const std::string& name, const fs::path& base_dir);
 
 }  // namespace vitrine::cloud

@@ -174,5 +174,24 @@ TEST(Ply, FuzzedFilesNeverCrash) {
   }
 }
 
+
+TEST(Ply, DataBeyondTheDeclaredElementsIsRefused) {
+  const std::string header = "element vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
+  // ASCII: a second vertex line the header does not count; white space after the data is fine.
+  EXPECT_NO_THROW(ParsePly("ply\nformat ascii 1.0\n" + header + "1 2 3\n\n  \n", "ok.ply"));
+  try {
+    ParsePly("ply\nformat ascii 1.0\n" + header + "1 2 3\n4 5 6\n", "extra.ply");
+    ADD_FAILURE() << "an undeclared vertex was accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("extra.ply", 0), 0u) << e.what();
+    EXPECT_NE(std::string(e.what()).find("1 vertex"), std::string::npos) << e.what();
+  }
+  // Binary: 12 bytes of one float vertex, then a second vertex; a final line break is tolerated.
+  std::string one(12, '\0'), body = "ply\nformat binary_little_endian 1.0\n" + header + one;
+  EXPECT_NO_THROW(ParsePly(body, "ok.ply"));
+  EXPECT_NO_THROW(ParsePly(body + "\n", "ok.ply"));
+  EXPECT_THROW(ParsePly(body + one, "extra.ply"), InputError);
+}
+
 }  // namespace
 }  // namespace vitrine::cloud

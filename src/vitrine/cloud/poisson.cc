@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <Eigen/Eigenvalues>
 #include <open3d/geometry/PointCloud.h>
 #include <open3d/geometry/TriangleMesh.h>
 
@@ -14,7 +16,7 @@ namespace vitrine::cloud {
 
 void PoissonOptions::Check() const {
   ProblemList problems("Poisson options");
-  problems.Require(depth >= 1 && depth <= 16, "depth must be in [1, 16]");
+  problems.Require(depth >= 2 && depth <= 16, "depth must be in [2, 16] (Open3D refuses less)");
   problems.Require(scale >= 1 && std::isfinite(scale), "scale must be >= 1");
   problems.Require(density_quantile >= 0 && density_quantile < 1, "density_quantile must be in [0, 1)");
   problems.Require(normal_radius >= 0 && std::isfinite(normal_radius), "normal_radius must be >= 0 (0 = automatic)");
@@ -39,12 +41,65 @@ open3d::geometry::PointCloud ToOpen3D(const PointCloud& cloud, const std::vector
 
 std::uint8_t ToByte(double v) { return static_cast<std::uint8_t>(std::clamp(std::lround(v * 255.0), 0l, 255l)); }
 
-}  // namespace
+// The similarity p -> (p - centre) / scale that maps the cloud's bounding box into
+// [-1/2, 1/2]^3 (scale = its longest side). Normals and Poisson are computed there: Open3D's
+// Poisson works in float and divides by the box size, so coordinates near 1e38 overflow it and
+// a box of zero size makes it crash; in the unit frame any finite cloud is well conditioned.
+struct UnitFrame {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  double scale = 1;
+  Eigen::Vector3d ToUnit(const Eigen::Vector3f& p) const { return (p.cast<double>() - centre) / scale; }
+  Eigen::Vector3d FromUnit(const Eigen::Vector3d& p) const { return p * scale + centre; }
+};
 
-std::vector<Eigen::Vector3f> EstimateOrientedNormals(const PointCloud& cloud, const PoissonOptions& options,
-                                                     double* radius_used) {
-  options.Check();
-  if (cloud.size() < 3) throw InputError("cloud", fmt::format("{} points: too few for normals", cloud.size()));
+// Checks that a surface can be fitted to `cloud` (finite, at least 3 points, not all
+// coincident, not all on one line) and returns its unit frame.
+UnitFrame CheckSurfaceCloud(const PointCloud& cloud, const char* what) {
+  cloud.Check("cloud");
+  if (cloud.size() < 3) throw InputError("cloud", fmt::format("{} points: too few for {}", cloud.size(), what));
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  for (const auto& p : cloud.points) {
+    lo = lo.cwiseMin(p.cast<double>());
+    hi = hi.cwiseMax(p.cast<double>());
+  }
+  UnitFrame f;
+  f.centre = 0.5 * (lo + hi);
+  f.scale = (hi - lo).maxCoeff();
+  if (!(f.scale > 0)) {
+    throw InputError("cloud", fmt::format("all {} points coincide: no surface to reconstruct", cloud.size()));
+  }
+  // Collinear points (two distinct positions included) span no surface: the normals are undefined.
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : cloud.points) mean += f.ToUnit(p);
+  mean /= static_cast<double>(cloud.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& p : cloud.points) {
+    const Eigen::Vector3d d = f.ToUnit(p) - mean;
+    cov += d * d.transpose();
+  }
+  const Eigen::Vector3d ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(cov, Eigen::EigenvaluesOnly).eigenvalues();
+  if (!(ev[1] > 1e-12 * ev[2])) {
+    throw InputError("cloud", fmt::format("all {} points lie on one line: no surface to reconstruct", cloud.size()));
+  }
+  return f;
+}
+
+PointCloud ToUnitFrame(const PointCloud& cloud, const UnitFrame& f) {
+  PointCloud unit = cloud;
+  for (auto& p : unit.points) p = f.ToUnit(p).cast<float>();
+  return unit;
+}
+
+PoissonOptions OptionsInUnitFrame(const PoissonOptions& options, const UnitFrame& f) {
+  PoissonOptions o = options;
+  o.normal_radius = options.normal_radius / f.scale;
+  if (options.sensor_position) o.sensor_position = f.ToUnit(*options.sensor_position).cast<float>();
+  return o;
+}
+
+// EstimateOrientedNormals of a cloud already in its unit frame.
+std::vector<Eigen::Vector3f> EstimateOrientedNormalsUnit(const PointCloud& cloud, const PoissonOptions& options,
+                                                         double* radius_used) {
   double radius = options.normal_radius;
   if (radius <= 0) {
     // 4 x the typical spacing holds ~50 samples of a uniformly sampled surface, so the
@@ -81,10 +136,24 @@ std::vector<Eigen::Vector3f> EstimateOrientedNormals(const PointCloud& cloud, co
   return normals;
 }
 
-TriangleMesh PoissonReconstruct(const PointCloud& cloud, const PoissonOptions& options, PoissonStats* stats) {
+}  // namespace
+
+std::vector<Eigen::Vector3f> EstimateOrientedNormals(const PointCloud& cloud, const PoissonOptions& options,
+                                                     double* radius_used) {
   options.Check();
-  cloud.Check("cloud");
-  if (cloud.size() < 3) throw InputError("cloud", fmt::format("{} points: too few for a surface", cloud.size()));
+  const UnitFrame f = CheckSurfaceCloud(cloud, "normals");
+  double unit_radius = 0;
+  std::vector<Eigen::Vector3f> normals =
+      EstimateOrientedNormalsUnit(ToUnitFrame(cloud, f), OptionsInUnitFrame(options, f), &unit_radius);
+  if (radius_used) *radius_used = unit_radius * f.scale;
+  return normals;
+}
+
+TriangleMesh PoissonReconstruct(const PointCloud& input, const PoissonOptions& input_options, PoissonStats* stats) {
+  input_options.Check();
+  const UnitFrame frame = CheckSurfaceCloud(input, "a surface");
+  const PointCloud cloud = ToUnitFrame(input, frame);
+  const PoissonOptions options = OptionsInUnitFrame(input_options, frame);
   PoissonStats st;
   std::vector<Eigen::Vector3f> normals;
   if (cloud.HasNormals() && !options.estimate_normals) {
@@ -97,7 +166,8 @@ TriangleMesh PoissonReconstruct(const PointCloud& cloud, const PoissonOptions& o
       }
     }
   } else {
-    normals = EstimateOrientedNormals(cloud, options, &st.normal_radius);
+    normals = EstimateOrientedNormalsUnit(cloud, options, &st.normal_radius);
+    st.normal_radius *= frame.scale;
     st.estimated_normals = true;
   }
 
@@ -131,8 +201,13 @@ TriangleMesh PoissonReconstruct(const PointCloud& cloud, const PoissonOptions& o
     mesh.triangles.push_back({static_cast<std::uint32_t>(t.x()), static_cast<std::uint32_t>(t.y()),
                               static_cast<std::uint32_t>(t.z())});
   }
-  // Our own area-weighted normals, consistent with the triangle winding the writers export.
+  // Our own area-weighted normals, consistent with the triangle winding the writers export,
+  // computed in the unit frame (products of huge coordinates would overflow float), then the
+  // vertices go back to the cloud's frame.
   mesh.ComputeVertexNormals();
+  for (std::size_t i = 0; i < mesh.vertices.size(); ++i) {
+    mesh.vertices[i] = frame.FromUnit(o3d_mesh->vertices_[i]).cast<float>();
+  }
   mesh.Check("Poisson mesh");
   if (stats) *stats = st;
   return mesh;

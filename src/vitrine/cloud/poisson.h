@@ -13,7 +13,7 @@
 namespace vitrine::cloud {
 
 struct PoissonOptions {
-  int depth = 8;             // octree depth: a grid of at most 2^depth cells along the longest side
+  int depth = 8;             // octree depth in [2, 16]: a grid of at most 2^depth cells along the longest side
   double scale = 1.1;        // reconstruction cube / bounding cube of the cloud
   bool linear_fit = false;   // place iso-vertices by linear interpolation (smoother, Open3D's option)
   // Vertices whose Poisson density (octree depth of the samples around them) lies below this

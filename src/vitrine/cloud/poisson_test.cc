@@ -221,5 +221,56 @@ TEST(Poisson, MeshExportsThroughPlyAndGlb) {
   }
 }
 
+
+// Clouds Open3D's Poisson cannot take (it crashed on them) are refused before it is called.
+TEST(Poisson, DegenerateCloudsAreInputErrors) {
+  auto problem = [](const PointCloud& c) -> std::string {
+    try {
+      PoissonReconstruct(c, {});
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "(accepted)";
+  };
+  PointCloud same;
+  same.points.assign(500, Eigen::Vector3f(1, 2, 3));
+  EXPECT_NE(problem(same).find("coincide"), std::string::npos) << problem(same);
+  PointCloud line;
+  for (int i = 0; i < 500; ++i) line.points.emplace_back(0.01f * i, 0.02f * i, 0);
+  EXPECT_NE(problem(line).find("one line"), std::string::npos) << problem(line);
+  PointCloud two = same;
+  for (int i = 0; i < 250; ++i) two.points[i] = Eigen::Vector3f(5, 5, 5);
+  EXPECT_NE(problem(two).find("one line"), std::string::npos) << problem(two);
+  EXPECT_THROW(EstimateOrientedNormals(same, {}), InputError);
+}
+
+// Poisson runs in the cloud's unit frame: a sphere far from metres in scale or offset comes
+// out as accurately (relative to its size) as the unit sphere.
+TEST(Poisson, AnyFloatScaleAndOffsetWorks) {
+  for (const double scale : {1e-15, 1e30}) {
+    PointCloud c = SphereCloud(4000, false);
+    for (auto& p : c.points) p = (p.cast<double>() * scale + Eigen::Vector3d::Constant(2 * scale)).cast<float>();
+    PoissonOptions o;
+    o.depth = 6;
+    const TriangleMesh mesh = PoissonReconstruct(c, o);
+    ASSERT_GT(mesh.triangles.size(), 1000u) << scale;
+    double worst = 0;
+    for (const auto& v : mesh.vertices) {
+      const Eigen::Vector3d q = (v.cast<double>() - Eigen::Vector3d::Constant(2 * scale)) / scale;
+      worst = std::max(worst, std::abs((q - kCentre.cast<double>()).norm() - kRadius));
+    }
+    EXPECT_LT(worst, 0.03) << scale;
+  }
+}
+
+TEST(Poisson, DepthRangeIsWhatOpen3DAccepts) {
+  PoissonOptions o;
+  o.depth = 1;
+  EXPECT_THROW(o.Check(), OptionsError);
+  o.depth = 2;
+  o.density_quantile = 0;
+  EXPECT_GT(PoissonReconstruct(SphereCloud(500, true), o).triangles.size(), 0u);
+}
+
 }  // namespace
 }  // namespace vitrine::cloud

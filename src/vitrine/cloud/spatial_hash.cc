@@ -1,5 +1,7 @@
 #include "vitrine/cloud/spatial_hash.h"
 
+#include <fmt/format.h>
+
 #include <bit>
 
 #include "vitrine/core/error.h"
@@ -112,7 +114,12 @@ PointGrid::PointGrid(const std::vector<Eigen::Vector3f>& points, double cell)
   ParallelFor(static_cast<int>(n), 0, [&](int begin, int end) {
     for (int i = begin; i < end; ++i) {
       const Eigen::Vector3d r = (points[i].cast<double>() - origin_) * inv_cell_;
-      if (r.maxCoeff() >= kMaxCellIndex - 2) throw OptionsError("grid cell too small for the cloud's extent");
+      // Written so that NaN (a non-finite point, or inf * 0) fails too: the int conversion below would be undefined.
+      if (!(r.x() < kMaxCellIndex - 2 && r.y() < kMaxCellIndex - 2 && r.z() < kMaxCellIndex - 2)) {
+        throw InputError("point cloud", fmt::format("its extent spans more than {} grid cells of {:.3g} (or a point is "
+                                                    "not finite): the cell is too small for the cloud's extent",
+                                                    kMaxCellIndex - 2, cell));
+      }
       keys[i] = PackCell(static_cast<int>(r.x()), static_cast<int>(r.y()), static_cast<int>(r.z()));
     }
   }, 1 << 14);

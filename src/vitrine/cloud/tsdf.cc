@@ -65,6 +65,7 @@ void TsdfOptions::Check() const {
   problems.Require(min_depth >= 0 && max_depth > min_depth, "need 0 <= min_depth < max_depth");
   problems.Require(max_weight >= 1, "max_weight must be >= 1");
   problems.Require(allocation_stride >= 1, "allocation_stride must be >= 1");
+  problems.Require(max_blocks >= 1, "max_blocks must be >= 1");
   problems.ThrowIfAny();
 }
 
@@ -176,6 +177,27 @@ void TsdfVolume::Integrate(const cv::Mat& depth, const cv::Mat& color, const Pin
       }
     }
   });
+  // The memory cap, checked before any block is made (so the volume is unchanged when it throws).
+  std::size_t missing = 0;
+  for (int band = 0; band < bands; ++band) {
+    for (const std::uint64_t key : band_keys[band]) missing += im.map.Find(key) == CellMap::kNone;
+  }
+  if (im.blocks.size() + missing > options_.max_blocks) {
+    // Bands may list a block more than once: count the distinct new ones.
+    CellMap fresh(missing);
+    for (int band = 0; band < bands; ++band) {
+      for (const std::uint64_t key : band_keys[band]) {
+        if (im.map.Find(key) == CellMap::kNone) fresh.FindOrInsert(key, 0);
+      }
+    }
+    if (im.blocks.size() + fresh.size() > options_.max_blocks) {
+      throw OptionsError(fmt::format("TSDF of {:.3g} m voxels: this frame needs {} new blocks of 8^3 voxels, more than "
+                                     "max_blocks = {} (~{:.1f} GiB) allows with the {} already made: the voxel is too "
+                                     "small for the scene",
+                                     options_.voxel_size, fresh.size(), options_.max_blocks,
+                                     static_cast<double>(options_.max_blocks) * sizeof(Block) / (1 << 30), im.blocks.size()));
+    }
+  }
   std::vector<std::uint32_t> active;
   for (int band = 0; band < bands; ++band) {
     for (const std::uint64_t key : band_keys[band]) {

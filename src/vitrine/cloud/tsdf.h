@@ -19,6 +19,10 @@ struct TsdfOptions {
   float max_weight = 128;    // caps the running average so the map can still change
   int allocation_stride = 2;  // every n-th pixel (in u and v) casts a ray that allocates blocks
   int threads = 0;            // <= 0: all cores
+  // Memory cap: a frame that would take the volume past this many blocks (8^3 voxels, ~6 KiB
+  // each; the default ~1.5 GiB) throws OptionsError before allocating them (a voxel far too
+  // small for the scene), instead of exhausting memory.
+  std::size_t max_blocks = std::size_t{1} << 18;
   void Check() const;
 };
 

@@ -211,5 +211,26 @@ TEST(Tsdf, MaskedPixelsNeverEnterTheVolume) {
   EXPECT_THROW(TsdfVolume{bad}, OptionsError);
 }
 
+
+TEST(Tsdf, AFrameNeedingMoreBlocksThanTheCapIsRefusedBeforeAllocating) {
+  const PinholeCamera cam = SmallCamera();
+  const Eigen::Vector3d centre(0, 0, 0);
+  const Eigen::Isometry3d pose = LookAt({0, 0, -1}, centre, {0, 1, 0});
+  const cv::Mat depth = RenderSphere(cam, pose, centre, 0.3);
+  TsdfOptions o;
+  o.voxel_size = 0.001;  // a voxel far too small for the sphere's 0.3 m
+  o.truncation = 0.004;
+  o.max_blocks = 1000;
+  TsdfVolume volume(o);
+  EXPECT_THROW(volume.Integrate(depth, {}, cam, pose), OptionsError);
+  EXPECT_EQ(volume.block_count(), 0u);
+  o.voxel_size = 0.02;  // the same cap holds a sensible voxel
+  o.truncation = 0.06;
+  TsdfVolume coarse(o);
+  coarse.Integrate(depth, {}, cam, pose);
+  EXPECT_GT(coarse.block_count(), 0u);
+  EXPECT_LE(coarse.block_count(), 1000u);
+}
+
 }  // namespace
 }  // namespace vitrine::cloud

@@ -13,6 +13,8 @@
 #include <cstring>
 #include <limits>
 
+#include <fmt/format.h>
+
 #include <opencv2/imgproc.hpp>
 
 #include "vitrine/cloud/backproject.h"
@@ -321,6 +323,8 @@ inline int HalfOf(std::uint32_t block) { return static_cast<int>((block >> 2) & 
 }  // namespace
 
 struct VoxelMap::Impl {
+  std::size_t max_blocks = 0;
+  double voxel_size = 0;
   CellMap block_index{256};  // block key -> index into `blocks`
   BlockStore blocks;
   std::vector<std::uint32_t> free_blocks;  // emptied blocks, reused first
@@ -333,6 +337,12 @@ struct VoxelMap::Impl {
     const std::uint32_t id = block_index.FindOrInsert(key, next);
     if (id == next) {
       if (free_blocks.empty()) {
+        if (blocks.size() >= max_blocks) {
+          block_index.Erase(key);
+          throw OptionsError(fmt::format("voxel map of {:.3g} m voxels: more than max_blocks = {} blocks of 4^3 voxels "
+                                         "(~{:.1f} GiB) needed: the voxel is too small for the scene",
+                                         voxel_size, max_blocks, max_blocks * 1024.0 / (1 << 30)));
+        }
         blocks.Append();
       } else {
         free_blocks.pop_back();
@@ -404,11 +414,14 @@ void VoxelMapOptions::Check() const {
   problems.Require(min_hits >= 1, "min_hits must be >= 1");
   problems.Require(max_count >= 1 && max_count <= 255, "max_count must be in [1, 255]");
   problems.Require(miss_ratio > 0, "miss_ratio must be > 0");
+  problems.Require(max_blocks >= 1, "max_blocks must be >= 1");
   problems.ThrowIfAny();
 }
 
 VoxelMap::VoxelMap(const VoxelMapOptions& options) : options_(options), impl_(std::make_unique<Impl>()) {
   options_.Check();
+  impl_->max_blocks = options_.max_blocks;
+  impl_->voxel_size = options_.voxel_size;
 }
 VoxelMap::~VoxelMap() = default;
 VoxelMap::VoxelMap(VoxelMap&&) noexcept = default;

@@ -45,6 +45,9 @@ struct VoxelMapOptions {
   // this many points of earlier frames: old evidence stays revisable. At most 255.
   int max_count = 255;
   double miss_ratio = 1.0;      // removed when misses > miss_ratio * hits
+  // Memory cap: inserting points that need more blocks (4x4x4 voxels, ~1 KiB each) throws
+  // OptionsError (a voxel far too small for the scene) instead of exhausting memory.
+  std::size_t max_blocks = std::size_t{1} << 20;
   void Check() const;
 };
 

@@ -366,5 +366,20 @@ TEST(LocalGlobalMap, FrameUpdateWithFreeSpaceEqualsInsertThenCarve) {
   }
 }
 
+
+TEST(VoxelMap, InsertingBeyondTheBlockCapIsRefused) {
+  VoxelMapOptions o;
+  o.voxel_size = 0.01;
+  o.max_blocks = 4;
+  VoxelMap map(o);
+  std::vector<Eigen::Vector3f> points;
+  for (int i = 0; i < 10; ++i) points.emplace_back(0.1f * i, 0, 0);  // 10 blocks of 4 cm apart
+  EXPECT_THROW(map.Insert(points, {}), OptionsError);
+  o.max_blocks = 10;
+  VoxelMap enough(o);
+  enough.Insert(points, {});
+  EXPECT_EQ(enough.size(), 10u);
+}
+
 }  // namespace
 }  // namespace vitrine::cloud

@@ -47,6 +47,25 @@ TEST(Pfm, TruncatedFileIsAnInputErrorNamingTheFile) {
   }
 }
 
+// A header that ends the file (no byte after the scale) used to make the data start at offset 0,
+// so a 1x1 map was read from the header's own bytes.
+TEST(Pfm, HeaderWithoutDataIsTruncated) {
+  try {
+    ParsePfm("Pf\n1 1\n-1", "short.pfm");
+    FAIL() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.input(), "short.pfm");
+    EXPECT_NE(std::string(e.what()).find("truncated"), std::string::npos);
+  }
+}
+
+TEST(Pfm, ParsesFromMemoryLikeTheFile) {
+  const std::string one = "Pf\n1 1\n-1\n" + std::string("\x00\x00\x80\x3f", 4);  // 1.0f, little-endian
+  const cv::Mat m = ParsePfm(one, "mem.pfm");
+  ASSERT_EQ(m.type(), CV_32FC1);
+  EXPECT_EQ(m.at<float>(0, 0), 1.0f);
+}
+
 TEST(Disparity, PngUsesKittiScaleAndZeroForInvalid) {
   testing::TempDir dir;
   cv::Mat d = (cv::Mat_<float>(1, 3) << 1.5f, std::numeric_limits<float>::infinity(), 100.25f);
@@ -81,6 +100,62 @@ TEST(ReadImage, CorruptAndMissingFilesNameTheFile) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("missing.png"), std::string::npos);
   }
+}
+
+std::string Encode(const std::string& ext, const cv::Mat& image, const std::vector<int>& params = {}) {
+  std::vector<uchar> buf;
+  EXPECT_TRUE(cv::imencode(ext, image, buf, params));
+  return std::string(buf.begin(), buf.end());
+}
+
+cv::Mat Noise(int w, int h) {
+  cv::Mat m(h, w, CV_8UC3);
+  cv::randu(m, 0, 255);
+  return m;
+}
+
+std::string ErrorOf(const fs::path& path) {
+  try {
+    ReadImage(path);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "(accepted)";
+}
+
+TEST(ReadImage, TruncatedJpegIsAnInputErrorNamingTheFile) {
+  testing::TempDir dir;
+  for (const int progressive : {0, 1}) {
+    const std::string jpeg = Encode(".jpg", Noise(96, 64), {cv::IMWRITE_JPEG_PROGRESSIVE, progressive});
+    WriteFileAtomically(dir / "whole.jpg", jpeg);
+    EXPECT_EQ(ReadImage(dir / "whole.jpg").size(), cv::Size(96, 64));
+    // Bytes after the end-of-image marker (some cameras append data) are fine.
+    WriteFileAtomically(dir / "trailer.jpg", jpeg + "trailing data");
+    EXPECT_EQ(ReadImage(dir / "trailer.jpg").size(), cv::Size(96, 64));
+    // libjpeg decodes a cut file with a warning only (the rest grey).
+    for (const double keep : {0.9, 0.5, 0.02}) {
+      WriteFileAtomically(dir / "cut.jpg", jpeg.substr(0, static_cast<std::size_t>(keep * jpeg.size())));
+      const std::string e = ErrorOf(dir / "cut.jpg");
+      EXPECT_NE(e.find("cut.jpg"), std::string::npos) << e;
+      EXPECT_NE(e.find("truncated"), std::string::npos) << e;
+    }
+  }
+}
+
+TEST(ReadImage, TruncatedPngEmptyFileAndHugeSizesAreRefused) {
+  testing::TempDir dir;
+  const std::string png = Encode(".png", Noise(40, 30));
+  WriteFileAtomically(dir / "cut.png", png.substr(0, png.size() - 12));  // without IEND
+  EXPECT_NE(ErrorOf(dir / "cut.png").find("truncated PNG"), std::string::npos) << ErrorOf(dir / "cut.png");
+  WriteFileAtomically(dir / "empty.png", "");
+  EXPECT_NE(ErrorOf(dir / "empty.png").find("empty.png: empty file"), std::string::npos) << ErrorOf(dir / "empty.png");
+  // An IHDR of 100000 x 100000 (a few bytes on disk) is refused before anything is decoded.
+  std::string huge = png.substr(0, 16);
+  for (const std::uint32_t side : {100000u, 100000u})
+    for (int shift : {24, 16, 8, 0}) huge += static_cast<char>((side >> shift) & 0xFF);
+  huge += png.substr(24);
+  WriteFileAtomically(dir / "huge.png", huge);
+  EXPECT_NE(ErrorOf(dir / "huge.png").find("beyond the limit"), std::string::npos) << ErrorOf(dir / "huge.png");
 }
 
 TEST(WriteAtomically, FailureLeavesPreviousContent) {

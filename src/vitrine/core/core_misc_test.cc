@@ -97,6 +97,54 @@ TEST(StereoCalibrationIo, RejectsMissingNanAndWrongShapes) {
   expect_error("K1: " + K, "image_width");
   WriteFileAtomically(dir / "bad.yaml", "this is : not [ yaml");
   EXPECT_THROW(LoadStereoCalibration(dir / "bad.yaml"), InputError);
+  // Sizes that would make every user of the calibration allocate gigabytes.
+  const std::string rest = "K1: " + K + "D1: " + D + "K2: " + K + "D2: " + D + "R: " + R + "T: " + T;
+  expect_error("image_width: 100000\nimage_height: 100000\n" + rest, "beyond the limit");
+  expect_error("image_width: 640\nimage_height: 100000\n" + rest, "beyond the limit");
+}
+
+TEST(StereoCalibrationIo, TopLevelListIsAnInputErrorNamingTheFile) {
+  testing::TempDir dir;
+  WriteFileAtomically(dir / "list.yaml", "%YAML:1.0\n---\n- 1\n- 2\n");
+  try {
+    LoadStereoCalibration(dir / "list.yaml");
+    ADD_FAILURE() << "a list was accepted as a calibration";
+  } catch (const InputError& e) {  // not a raw cv::Exception
+    EXPECT_NE(std::string(e.what()).find("list.yaml"), std::string::npos) << e.what();
+  }
+  WriteFileAtomically(dir / "empty.yaml", "\n");
+  EXPECT_THROW(LoadStereoCalibration(dir / "empty.yaml"), InputError);
+}
+
+// Found by fuzz/stereo_calibration_fuzz: the declared rows x cols were allocated before the data
+// was read, so a matrix claiming 3 x 2^29 doubles ended in an out-of-memory abort.
+TEST(StereoCalibrationIo, HugeDeclaredMatrixIsAnInputError) {
+  const std::string header = "<?xml version=\"1.0\"?>\n<opencv_storage>\n<image_width>640</image_width>\n"
+                             "<image_height>480</image_height>\n";
+  for (const std::string cols : {"536870912", "-3", "x"}) {
+    const std::string xml = header + "<K1 type_id=\"opencv-matrix\"><rows>3</rows><cols>" + cols +
+                            "</cols><dt>d</dt><data>500 0 320 0 500 240 0 0 1</data></K1>\n</opencv_storage>\n";
+    try {
+      ParseStereoCalibration(xml, "huge.xml");
+      ADD_FAILURE() << "cols " << cols << " accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.input(), "huge.xml");
+      EXPECT_NE(std::string(e.what()).find("K1"), std::string::npos) << e.what();
+      // Refused from the declared shape, before any allocation (not an allocation or size error).
+      EXPECT_NE(std::string(e.what()).find("rows and cols"), std::string::npos) << e.what();
+    }
+  }
+}
+
+// Found by fuzz/stereo_calibration_fuzz: OpenCV's YAML parser throws std::length_error (not a
+// cv::Exception) on this input, which escaped as an internal error.
+TEST(StereoCalibrationIo, ParserStdExceptionIsAnInputError) {
+  try {
+    ParseStereoCalibration("%YAML:1.\n   s:4\n   :", "broken.yaml");
+    ADD_FAILURE() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.input(), "broken.yaml");
+  }
 }
 
 TEST(TrajectoryIo, TumAndKittiRoundTrip) {
@@ -116,6 +164,27 @@ TEST(TrajectoryIo, TumAndKittiRoundTrip) {
   }
   WriteFileAtomically(dir / "bad.txt", "1 2 3\n");
   EXPECT_THROW(ReadTumTrajectory(dir / "bad.txt"), InputError);
+}
+
+TEST(TrajectoryIo, EmptyAndUnsortedFilesSayWhatIsWrong) {
+  auto message = [](auto&& parse) -> std::string {
+    try {
+      parse();
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "(accepted)";
+  };
+  const std::string pose = " 0 0 0 0 0 0 1\n";
+  EXPECT_NE(message([&] { ParseTumTrajectory("# only a comment\n", "poses.txt"); }).find("poses.txt: no poses"),
+            std::string::npos);
+  EXPECT_NE(message([&] { ParseKittiTrajectory("", "k.txt"); }).find("k.txt: no poses"), std::string::npos);
+  const std::string unsorted = message([&] { ParseTumTrajectory("2" + pose + "# c\n1" + pose, "poses.txt"); });
+  EXPECT_NE(unsorted.find("poses.txt"), std::string::npos) << unsorted;
+  EXPECT_NE(unsorted.find("line 3"), std::string::npos) << unsorted;
+  EXPECT_NE(unsorted.find("line 1"), std::string::npos) << unsorted;  // where the previous one is
+  EXPECT_NE(message([&] { ParseTumTrajectory("1" + pose + "1" + pose, "poses.txt"); }).find("line 2"), std::string::npos);
+  EXPECT_EQ(ParseTumTrajectory("1" + pose + "1.5" + pose, "poses.txt").size(), 2u);
 }
 
 }  // namespace

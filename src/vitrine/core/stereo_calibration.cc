@@ -6,9 +6,13 @@
 #include <opencv2/calib3d.hpp>
 
 #include "vitrine/core/error.h"
+#include "vitrine/core/image_io.h"
 
 namespace vitrine {
 namespace {
+
+// Largest rows or cols a matrix field of the file may declare (D1/D2 have up to 14 coefficients).
+constexpr int kMaxCalibrationMatrixSide = 16;
 
 std::string Shape(const cv::Mat& m) { return m.empty() ? "empty" : fmt::format("{}x{}", m.rows, m.cols); }
 
@@ -47,6 +51,12 @@ double StereoCalibration::RectifiedFocal() const {
 void StereoCalibration::Check(const std::string& source) const {
   if (image_size.width <= 0 || image_size.height <= 0) {
     throw InputError(source, fmt::format("image size must be positive, found {}x{}", image_size.width, image_size.height));
+  }
+  if (image_size.width > kMaxImageSide || image_size.height > kMaxImageSide ||
+      static_cast<std::int64_t>(image_size.width) * image_size.height > kMaxImagePixels) {
+    throw InputError(source, fmt::format("image size {}x{} (image_width, image_height) is beyond the limit ({} per side, "
+                                         "{} Mpixel)", image_size.width, image_size.height, kMaxImageSide,
+                                         kMaxImagePixels >> 20));
   }
   RequireMatrix(K1, 3, 3, "K1", source);
   RequireMatrix(K2, 3, 3, "K2", source);
@@ -120,12 +130,25 @@ void SaveStereoCalibration(const fs::path& path, const StereoCalibration& calib)
 
 StereoCalibration LoadStereoCalibration(const fs::path& path) {
   RequireReadableFile(path);
-  const std::string source = path.string();
+  return ParseStereoCalibration(ReadFile(path), path.string());
+}
+
+namespace {
+
+StereoCalibration ReadCalibrationFields(const std::string& text, const std::string& source) {
+  if (text.find_first_not_of(" \t\r\n") == std::string::npos) throw InputError(source, "empty file (not a calibration)");
   cv::FileStorage fs;
+  bool opened = false;
   try {
-    if (!fs.open(source, cv::FileStorage::READ)) throw InputError(source, "not an OpenCV FileStorage (YAML/XML) file");
+    opened = fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY);
   } catch (const cv::Exception& e) {
     throw InputError(source, fmt::format("cannot parse calibration ({})", e.what()));
+  } catch (const std::exception& e) {  // OpenCV's YAML parser lets e.g. std::length_error through
+    throw InputError(source, fmt::format("cannot parse calibration ({})", e.what()));
+  }
+  if (!opened) throw InputError(source, "not an OpenCV FileStorage (YAML/XML) file");
+  if (!fs.root().isMap()) {
+    throw InputError(source, "the top level must be a map of fields (image_width, image_height, K1, D1, ...)");
   }
   StereoCalibration c;
   auto read_mat = [&](const char* name, bool required) {
@@ -134,6 +157,16 @@ StereoCalibration LoadStereoCalibration(const fs::path& path) {
     if (node.empty() || node.isNone()) {
       if (required) throw InputError(source, fmt::format("missing field {}", name));
       return m;
+    }
+    // The declared shape is allocated before the data is read: a huge rows/cols would be a
+    // multi-gigabyte allocation. Calibration matrices are at most 4 x 4 (1 x 14 for distortion).
+    if (node.isMap()) {
+      const cv::FileNode rows = node["rows"], cols = node["cols"];
+      if (!rows.isInt() || !cols.isInt() || static_cast<int>(rows) < 0 || static_cast<int>(cols) < 0 ||
+          static_cast<int>(rows) > kMaxCalibrationMatrixSide || static_cast<int>(cols) > kMaxCalibrationMatrixSide) {
+        throw InputError(source, fmt::format("field {} is not a calibration matrix (rows and cols must be integers "
+                                             "in 0..{})", name, kMaxCalibrationMatrixSide));
+      }
     }
     try {
       node >> m;
@@ -167,6 +200,18 @@ StereoCalibration LoadStereoCalibration(const fs::path& path) {
   c.P2 = read_mat("P2", false);
   c.Q = read_mat("Q", false);
   if (!fs["rms_px"].empty()) c.rms_px = static_cast<double>(fs["rms_px"]);
+  return c;
+}
+
+}  // namespace
+
+StereoCalibration ParseStereoCalibration(const std::string& text, const std::string& source) {
+  StereoCalibration c;
+  try {
+    c = ReadCalibrationFields(text, source);
+  } catch (const cv::Exception& e) {  // e.g. a top level that is a list, not a map of fields
+    throw InputError(source, fmt::format("not a stereo calibration file (OpenCV: {})", e.err));
+  }
   c.Check(source);
   return c;
 }

@@ -38,5 +38,7 @@ struct StereoCalibration {
 void SaveStereoCalibration(const fs::path& path, const StereoCalibration& calib);
 // Throws InputError naming the file and the field for missing/invalid content.
 StereoCalibration LoadStereoCalibration(const fs::path& path);
+// The same, from the file's text (YAML, XML or JSON FileStorage); `name` is used in error messages.
+StereoCalibration ParseStereoCalibration(const std::string& text, const std::string& name);
 
 }  // namespace vitrine

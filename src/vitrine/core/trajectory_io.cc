@@ -12,8 +12,8 @@ namespace vitrine {
 namespace {
 
 template <typename F>
-void ForEachDataLine(const fs::path& path, F&& f) {
-  std::istringstream in(ReadFile(path));
+void ForEachDataLine(const std::string& text, F&& f) {
+  std::istringstream in(text);
   std::string line;
   int number = 0;
   while (std::getline(in, line)) {
@@ -24,29 +24,38 @@ void ForEachDataLine(const fs::path& path, F&& f) {
   }
 }
 
-std::vector<double> ParseNumbers(const std::string& line, std::size_t expected, const fs::path& path, int number) {
+std::vector<double> ParseNumbers(const std::string& line, std::size_t expected, const std::string& name, int number) {
   std::istringstream ls(line);
   std::vector<double> v;
   double x;
   while (ls >> x) v.push_back(x);
   if (!ls.eof() || v.size() != expected) {
-    throw InputError(path.string(), fmt::format("line {}: expected {} numbers, found '{}'", number, expected, line));
+    throw InputError(name, fmt::format("line {}: expected {} numbers, found '{}'", number, expected, line));
   }
   for (double value : v) {
-    if (!std::isfinite(value)) throw InputError(path.string(), fmt::format("line {}: non-finite value", number));
+    if (!std::isfinite(value)) throw InputError(name, fmt::format("line {}: non-finite value", number));
   }
   return v;
 }
 
 }  // namespace
 
-Trajectory ReadTumTrajectory(const fs::path& path) {
+Trajectory ReadTumTrajectory(const fs::path& path) { return ParseTumTrajectory(ReadFile(path), path.string()); }
+
+Trajectory ParseTumTrajectory(const std::string& text, const std::string& name) {
   Trajectory t;
-  ForEachDataLine(path, [&](const std::string& line, int number) {
-    const auto v = ParseNumbers(line, 8, path, number);
+  int previous_line = 0;
+  ForEachDataLine(text, [&](const std::string& line, int number) {
+    const auto v = ParseNumbers(line, 8, name, number);
+    if (!t.empty() && !(v[0] > t.back().timestamp)) {
+      throw InputError(name, fmt::format("line {}: timestamp {:.6f} is not after the previous one ({:.6f} on line {}); "
+                                         "poses must be sorted by time, without repeats",
+                                         number, v[0], t.back().timestamp, previous_line));
+    }
+    previous_line = number;
     Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);
     if (std::abs(q.norm() - 1.0) > 1e-2) {
-      throw InputError(path.string(), fmt::format("line {}: quaternion is not unit length (|q| = {:.4f})", number, q.norm()));
+      throw InputError(name, fmt::format("line {}: quaternion is not unit length (|q| = {:.4f})", number, q.norm()));
     }
     StampedPose p;
     p.timestamp = v[0];
@@ -54,6 +63,7 @@ Trajectory ReadTumTrajectory(const fs::path& path) {
     p.world_from_camera.translation() = Eigen::Vector3d(v[1], v[2], v[3]);
     t.push_back(p);
   });
+  if (t.empty()) throw InputError(name, "no poses (the file is empty or holds only comments)");
   return t;
 }
 
@@ -68,21 +78,24 @@ void WriteTumTrajectory(const fs::path& path, const Trajectory& trajectory) {
   WriteFileAtomically(path, out);
 }
 
-Trajectory ReadKittiTrajectory(const fs::path& path) {
+Trajectory ReadKittiTrajectory(const fs::path& path) { return ParseKittiTrajectory(ReadFile(path), path.string()); }
+
+Trajectory ParseKittiTrajectory(const std::string& text, const std::string& name) {
   Trajectory t;
-  ForEachDataLine(path, [&](const std::string& line, int number) {
-    const auto v = ParseNumbers(line, 12, path, number);
+  ForEachDataLine(text, [&](const std::string& line, int number) {
+    const auto v = ParseNumbers(line, 12, name, number);
     StampedPose p;
     p.timestamp = static_cast<double>(t.size());
     Eigen::Matrix3d R;
     R << v[0], v[1], v[2], v[4], v[5], v[6], v[8], v[9], v[10];
     if ((R * R.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-3) {
-      throw InputError(path.string(), fmt::format("line {}: rotation part is not orthonormal", number));
+      throw InputError(name, fmt::format("line {}: rotation part is not orthonormal", number));
     }
     p.world_from_camera.linear() = R;
     p.world_from_camera.translation() = Eigen::Vector3d(v[3], v[7], v[11]);
     t.push_back(p);
   });
+  if (t.empty()) throw InputError(name, "no poses (the file is empty or holds only comments)");
   return t;
 }
 

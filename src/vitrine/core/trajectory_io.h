@@ -3,6 +3,7 @@
 // KITTI (12 numbers: row-major 3x4 [R|t], camera-to-world) text formats.
 #include <Eigen/Geometry>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "vitrine/core/file_util.h"
@@ -15,8 +16,11 @@ struct StampedPose {
 };
 using Trajectory = std::vector<StampedPose>;
 
-// Throws InputError naming the file and line for malformed lines; '#' lines are comments.
+// Throws InputError naming the file and line for malformed lines, timestamps that do not
+// increase, and for a file without poses; '#' lines are comments.
 Trajectory ReadTumTrajectory(const fs::path& path);
+// The same, from the file's text (`name` is used in error messages).
+Trajectory ParseTumTrajectory(const std::string& text, const std::string& name);
 
 // Pose at time t (trajectory sorted by time): linear/slerp interpolation between the
 // neighbouring samples unless both are more than `max_gap` away (a hole in the
@@ -25,6 +29,7 @@ std::optional<Eigen::Isometry3d> PoseAt(const Trajectory& trajectory, double t, 
 void WriteTumTrajectory(const fs::path& path, const Trajectory& trajectory);
 // KITTI files have no timestamps: poses get 0, 1, 2, ... unless `times` is given.
 Trajectory ReadKittiTrajectory(const fs::path& path);
+Trajectory ParseKittiTrajectory(const std::string& text, const std::string& name);
 void WriteKittiTrajectory(const fs::path& path, const Trajectory& trajectory);
 
 }  // namespace vitrine

@@ -97,20 +97,40 @@ ClassConfig DefaultClassConfig() {
 
 ClassConfig LoadClassConfig(const std::filesystem::path& path) {
   const std::string name = path.string();
-  std::string text = ReadFile(path);
   std::string ext = path.extension().string();
   if (ext != ".json" && ext != ".yaml" && ext != ".yml")
     throw InputError(name, "class configuration must be .yaml, .yml or .json");
+  return ParseClassConfig(ReadFile(path), name, ext == ".json");
+}
+
+namespace {
+ClassConfig ReadClassConfig(const cv::FileStorage& fs, const std::string& name);
+}  // namespace
+
+ClassConfig ParseClassConfig(std::string text, const std::string& name, bool json) {
   cv::FileStorage fs;
   try {
     // FileStorage wants the YAML header; add it when the file has none.
-    if (ext != ".json" && text.rfind("%YAML", 0) != 0) text = "%YAML:1.0\n---\n" + text;
+    if (!json && text.rfind("%YAML", 0) != 0) text = "%YAML:1.0\n---\n" + text;
     fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY |
-                      (ext == ".json" ? cv::FileStorage::FORMAT_JSON : cv::FileStorage::FORMAT_YAML));
+                      (json ? cv::FileStorage::FORMAT_JSON : cv::FileStorage::FORMAT_YAML));
   } catch (const cv::Exception& e) {
     throw InputError(name, fmt::format("cannot parse: {}", e.err));
+  } catch (const std::exception& e) {  // OpenCV's YAML parser lets e.g. std::length_error through
+    throw InputError(name, fmt::format("cannot parse: {}", e.what()));
   }
   if (!fs.isOpened()) throw InputError(name, "cannot parse");
+  if (!fs.root().isMap()) throw InputError(name, "the top level must be a map with a \"classes\" list");
+  try {
+    return ReadClassConfig(fs, name);
+  } catch (const cv::Exception& e) {  // e.g. a top level that is a list, not a map
+    throw InputError(name, fmt::format("not a class configuration ({})", e.err));
+  }
+}
+
+namespace {
+
+ClassConfig ReadClassConfig(const cv::FileStorage& fs, const std::string& name) {
   ClassConfig cfg;
   cv::FileNode list = fs["classes"];
   if (!list.isSeq()) throw InputError(name, "\"classes\" must be a list");
@@ -163,6 +183,8 @@ ClassConfig LoadClassConfig(const std::filesystem::path& path) {
   }
   return cfg;
 }
+
+}  // namespace
 
 void SaveClassConfig(const std::filesystem::path& path, const ClassConfig& cfg) {
   const bool json = path.extension() == ".json";

@@ -47,6 +47,8 @@ struct ClassConfig {
 ClassConfig DefaultClassConfig();
 // .yaml/.yml/.json; throws InputError naming the file and the problem.
 ClassConfig LoadClassConfig(const std::filesystem::path& path);
+// The same, from the file's text: JSON when `json`, else YAML (`name` is used in error messages).
+ClassConfig ParseClassConfig(std::string text, const std::string& name, bool json);
 void SaveClassConfig(const std::filesystem::path& path, const ClassConfig& config);
 
 // COCO category by name (official or Darknet spelling); nullptr when unknown.

@@ -91,7 +91,11 @@ TEST(Classes, MalformedConfigsNameFileAndProblem) {
   expect("classes:\n  - { name: chair, mobility: flying }\n", "flying");
   expect("classes:\n  - { name: chair }\n", "no mobility");
   expect("classes: 3\n", "list");
+  expect("- 1\n- 2\n", "top level");  // a list, not a map: was a raw cv::Exception (exit 1)
   expect("classes:\n  - { name: chair, mobility: movable }\n  - { id: 62, mobility: immovable }\n", "twice");
+  // Found by fuzz/classes_fuzz: OpenCV's YAML parser throws std::length_error (not a cv::Exception)
+  // on this text, which escaped as an internal error.
+  expect("%YAML:1.\n   s:4\n   :", "cannot parse");
   EXPECT_THROW(LoadClassConfig(tmp / "missing.yaml"), InputError);
 }
 

@@ -7,6 +7,7 @@
 #include <boost/property_tree/ptree.hpp>
 #include <boost/property_tree/xml_parser.hpp>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <set>
@@ -14,6 +15,7 @@
 
 #include "vitrine/core/error.h"
 #include "vitrine/core/file_util.h"
+#include "vitrine/core/image_io.h"
 #include "vitrine/detect/classes.h"
 
 namespace vitrine::detect {
@@ -56,6 +58,8 @@ double ParseDouble(const std::string& s, const std::string& file, const std::str
 int64_t ParseInt(const std::string& s, const std::string& file, const std::string& where) {
   double v = ParseDouble(s, file, where);
   if (std::floor(v) != v) throw InputError(file, fmt::format("{}: \"{}\" is not an integer", where, s));
+  // Beyond 2^53 a double no longer holds every integer (and past 2^63 the cast is undefined).
+  if (std::abs(v) > 9007199254740992.0) throw InputError(file, fmt::format("{}: {} is out of range", where, s));
   return static_cast<int64_t>(v);
 }
 
@@ -88,9 +92,9 @@ DatasetFormat GuessDatasetFormat(const fs::path& path) {
 
 // ---------------------------------------------------------------- CVAT XML
 
-CocoDataset ReadCvatXml(const fs::path& path) {
-  const std::string file = path.string();
-  std::string text = ReadFile(path);
+CocoDataset ReadCvatXml(const fs::path& path) { return ParseCvatXml(ReadFile(path), path.string()); }
+
+CocoDataset ParseCvatXml(const std::string& text, const std::string& file) {
   pt::ptree tree;
   try {
     std::istringstream in(text);
@@ -133,9 +137,12 @@ CocoDataset ReadCvatXml(const fs::path& path) {
     CocoImage im;
     im.id = ParseInt(attr(node, "id", where), file, where + " id");
     im.file_name = attr(node, "name", where);
-    im.width = static_cast<int>(ParseInt(attr(node, "width", where), file, where + " width"));
-    im.height = static_cast<int>(ParseInt(attr(node, "height", where), file, where + " height"));
-    if (im.width <= 0 || im.height <= 0) throw InputError(file, fmt::format("{} ({}): bad size", where, im.file_name));
+    const int64_t width = ParseInt(attr(node, "width", where), file, where + " width");
+    const int64_t height = ParseInt(attr(node, "height", where), file, where + " height");
+    if (width <= 0 || height <= 0 || width > std::numeric_limits<int>::max() || height > std::numeric_limits<int>::max())
+      throw InputError(file, fmt::format("{} ({}): bad size {}x{}", where, im.file_name, width, height));
+    im.width = static_cast<int>(width);
+    im.height = static_cast<int>(height);
     if (!ids.insert(im.id).second) throw InputError(file, fmt::format("{}: duplicate image id {}", where, im.id));
     int box_index = 0;
     for (const auto& [shape, sn] : node) {
@@ -213,6 +220,51 @@ void WriteCvatXml(const fs::path& path, const CocoDataset& ds) {
 
 // ---------------------------------------------------------------- YOLO txt
 
+std::vector<std::string> ParseYoloClassNames(const std::string& text, const std::string& name) {
+  std::vector<std::string> class_names;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
+    if (!line.empty()) class_names.push_back(line);
+  }
+  if (class_names.empty()) throw InputError(name, "no class names");
+  return class_names;
+}
+
+std::vector<CocoAnnotation> ParseYoloLabels(const std::string& text, const std::string& name, const CocoImage& image,
+                                            const std::vector<int>& category_ids, const std::string& names_file) {
+  std::vector<CocoAnnotation> out;
+  std::istringstream in(text);
+  std::string line;
+  for (int line_no = 1; std::getline(in, line); ++line_no) {
+    std::istringstream ls(line);
+    std::vector<std::string> tok;
+    for (std::string t; ls >> t;) tok.push_back(t);
+    if (tok.empty()) continue;
+    const std::string where = fmt::format("line {}", line_no);
+    if (tok.size() != 5 && tok.size() != 6)
+      throw InputError(name, fmt::format("{}: expected \"class cx cy w h\", got {} fields", where, tok.size()));
+    int64_t cls = ParseInt(tok[0], name, where + " class");
+    if (cls < 0 || cls >= static_cast<int64_t>(category_ids.size()))
+      throw InputError(name, fmt::format("{}: class {} not in {} ({} names)", where, cls, names_file, category_ids.size()));
+    double v[4];
+    for (int k = 0; k < 4; ++k) {
+      v[k] = ParseDouble(tok[k + 1], name, where);
+      if (v[k] < -1e-3 || v[k] > 1 + 1e-3)
+        throw InputError(name, fmt::format("{}: {} is outside [0, 1] (YOLO boxes are normalised)", where, tok[k + 1]));
+    }
+    CocoAnnotation a;
+    a.image_id = image.id;
+    a.category_id = category_ids[cls];
+    a.bbox = {(v[0] - v[2] / 2) * image.width, (v[1] - v[3] / 2) * image.height, v[2] * image.width, v[3] * image.height};
+    a.area = a.bbox[2] * a.bbox[3];
+    if (tok.size() == 6) a.score = ParseDouble(tok[5], name, where + " score");
+    out.push_back(a);
+  }
+  return out;
+}
+
 CocoDataset ReadYoloDataset(const fs::path& labels_dir, const fs::path& images_dir_in, const fs::path& names_in) {
   if (!fs::is_directory(labels_dir)) throw InputError(labels_dir.string(), "not a directory of YOLO label files");
   const fs::path images_dir = images_dir_in.empty() ? labels_dir : images_dir_in;
@@ -222,16 +274,7 @@ CocoDataset ReadYoloDataset(const fs::path& labels_dir, const fs::path& images_d
     for (const char* n : {"classes.txt", "obj.names", "classes.names"})
       if (fs::exists(labels_dir / n)) names = labels_dir / n;
   if (names.empty()) throw InputError(labels_dir.string(), "no classes.txt or obj.names (class names) found");
-  std::vector<std::string> class_names;
-  {
-    std::istringstream in(ReadFile(names));
-    std::string line;
-    while (std::getline(in, line)) {
-      while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
-      if (!line.empty()) class_names.push_back(line);
-    }
-  }
-  if (class_names.empty()) throw InputError(names.string(), "no class names");
+  const std::vector<std::string> class_names = ParseYoloClassNames(ReadFile(names), names.string());
   CocoDataset ds;
   ds.categories = CategoriesFor(class_names);
   std::vector<int> index_to_id;
@@ -264,40 +307,14 @@ CocoDataset ReadYoloDataset(const fs::path& labels_dir, const fs::path& images_d
     im.id = numeric ? std::stoll(images[i].stem().string()) : static_cast<int64_t>(i) + 1;
     if (!used_ids.insert(im.id).second) throw InputError(images[i].string(), "two images with the same id");
     im.file_name = images[i].filename().string();
-    cv::Mat img = cv::imread(images[i].string(), cv::IMREAD_UNCHANGED);
-    if (img.empty()) throw InputError(images[i].string(), "cannot read the image (needed for its size)");
+    const cv::Mat img = ReadImage(images[i], cv::IMREAD_UNCHANGED);  // for its size; names a corrupt file
     im.width = img.cols;
     im.height = img.rows;
     const fs::path label_file = labels_dir / (images[i].stem().string() + ".txt");
     if (fs::exists(label_file)) {
-      std::istringstream in(ReadFile(label_file));
-      std::string line;
-      for (int line_no = 1; std::getline(in, line); ++line_no) {
-        std::istringstream ls(line);
-        std::vector<std::string> tok;
-        for (std::string t; ls >> t;) tok.push_back(t);
-        if (tok.empty()) continue;
-        const std::string where = fmt::format("line {}", line_no);
-        if (tok.size() != 5 && tok.size() != 6)
-          throw InputError(label_file.string(), fmt::format("{}: expected \"class cx cy w h\", got {} fields", where, tok.size()));
-        int64_t cls = ParseInt(tok[0], label_file.string(), where + " class");
-        if (cls < 0 || cls >= static_cast<int64_t>(index_to_id.size()))
-          throw InputError(label_file.string(), fmt::format("{}: class {} not in {} ({} names)", where, cls,
-                                                            names.filename().string(), index_to_id.size()));
-        double v[4];
-        for (int k = 0; k < 4; ++k) {
-          v[k] = ParseDouble(tok[k + 1], label_file.string(), where);
-          if (v[k] < -1e-3 || v[k] > 1 + 1e-3)
-            throw InputError(label_file.string(), fmt::format("{}: {} is outside [0, 1] (YOLO boxes are normalised)", where, tok[k + 1]));
-        }
-        CocoAnnotation a;
+      for (CocoAnnotation& a : ParseYoloLabels(ReadFile(label_file), label_file.string(), im, index_to_id, names.filename().string())) {
         a.id = next_ann++;
-        a.image_id = im.id;
-        a.category_id = index_to_id[cls];
-        a.bbox = {(v[0] - v[2] / 2) * im.width, (v[1] - v[3] / 2) * im.height, v[2] * im.width, v[3] * im.height};
-        a.area = a.bbox[2] * a.bbox[3];
-        if (tok.size() == 6) a.score = ParseDouble(tok[5], label_file.string(), where + " score");
-        ds.annotations.push_back(a);
+        ds.annotations.push_back(std::move(a));
       }
     }
     ds.images.push_back(im);

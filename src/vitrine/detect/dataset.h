@@ -20,6 +20,8 @@ DatasetFormat GuessDatasetFormat(const std::filesystem::path& path);
 // COCO class names get COCO category ids, other label sets 1..n in label order.
 // Shapes other than boxes (polygons, points ...) are skipped with a warning.
 eval::CocoDataset ReadCvatXml(const std::filesystem::path& path);
+// The same, from the file's text (`name` is used in error messages).
+eval::CocoDataset ParseCvatXml(const std::string& text, const std::string& name);
 void WriteCvatXml(const std::filesystem::path& path, const eval::CocoDataset& dataset);
 
 // YOLO: `labels_dir/<image stem>.txt`, lines "class cx cy w h" normalised to the
@@ -30,6 +32,13 @@ eval::CocoDataset ReadYoloDataset(const std::filesystem::path& labels_dir, const
                                   const std::filesystem::path& names = {});
 // Writes one .txt per image (empty when it has no boxes) and classes.txt (the
 // categories in id order). Crowd annotations are skipped (YOLO has no crowd flag).
+// A class names file (one name a line, blank lines skipped); throws InputError naming `name` when empty.
+std::vector<std::string> ParseYoloClassNames(const std::string& text, const std::string& name);
+// One label file's boxes ("class cx cy w h [score]" lines, `name` in messages) for `image` (id and
+// size); class k gets category_ids[k] (`names_file` names the class list in messages). Ids are 0.
+std::vector<eval::CocoAnnotation> ParseYoloLabels(const std::string& text, const std::string& name,
+                                                  const eval::CocoImage& image, const std::vector<int>& category_ids,
+                                                  const std::string& names_file);
 void WriteYoloDataset(const std::filesystem::path& labels_dir, const eval::CocoDataset& dataset);
 
 // Reads/writes any format (by `format`); `images_dir` is used by YOLO input.

@@ -141,6 +141,12 @@ TEST(Dataset, MalformedFilesNameFileAndProblem) {
   expect([&] { ReadCvatXml(tmp / "bad3.xml"); }, "bad3.xml", "XML");
   WriteFileAtomically(tmp / "bad4.xml", "<root/>");
   expect([&] { ReadCvatXml(tmp / "bad4.xml"); }, "bad4.xml", "annotations");
+  // Numbers no int64/int holds: an id of 1e300 was cast (undefined behaviour, a garbage id) and
+  // a width of 2^32 + 10 wrapped to 10.
+  expect([&] { ParseCvatXml("<annotations><image id='1e300' name='a' width='9' height='9'/></annotations>", "big.xml"); },
+         "big.xml", "out of range");
+  expect([&] { ParseCvatXml("<annotations><image id='1' name='a' width='4294967306' height='9'/></annotations>", "wide.xml"); },
+         "wide.xml", "bad size");
 
   fs::create_directories(tmp / "y");
   cv::imwrite((tmp / "y/a.png").string(), cv::Mat(10, 10, CV_8UC1, cv::Scalar(0)));

@@ -25,8 +25,8 @@ void DetectRunOptions::Check() const {
   ProblemList p("detect options");
   p.Require(!inputs.empty(), "no input images");
   p.Require(!output.empty(), "no output file (-o)");
-  p.Require(batch >= 1 && batch <= 64, fmt::format("batch must be in [1, 64], got {}", batch));
-  p.Require(video_stride >= 1, "video stride must be >= 1");
+  p.Require(batch >= 1 && batch <= 64, fmt::format("--batch must be in [1, 64], got {}", batch));
+  p.Require(video_stride >= 1, fmt::format("--video-stride must be >= 1, got {}", video_stride));
   p.ThrowIfAny();
   detector.Check();
 }
@@ -55,6 +55,16 @@ DetectRunSummary RunDetection(const DetectRunOptions& opt) {
     for (const auto& im : eval::ReadCocoDataset(opt.ground_truth).images) by_name[fs::path(im.file_name).filename().string()] = im.id;
 
   Detector detector(opt.detector);
+  {
+    // One forward pass holds every view of every image of a batch: bound its blob.
+    const int views = 1 + (opt.detector.flip_tta ? 1 : 0) + (opt.detector.tiles >= 2 ? opt.detector.tiles * opt.detector.tiles : 0);
+    const double pixels = static_cast<double>(opt.batch) * views * detector.input_size().area();
+    if (pixels > kMaxForwardPixels)
+      throw OptionsError(fmt::format("--batch {} x {} view(s) per image (--flip, --tiles) at input {}x{} is a {:.0f} Mpixel "
+                                     "forward pass; the limit is {:.0f} Mpixel: lower --batch, --tiles or --input-size",
+                                     opt.batch, views, detector.input_size().width, detector.input_size().height,
+                                     pixels / 1e6, kMaxForwardPixels / 1e6));
+  }
   if (!opt.annotated_dir.empty()) EnsureDirectory(opt.annotated_dir);
   std::vector<eval::CocoAnnotation> results;
   DetectRunSummary summary;

@@ -9,6 +9,10 @@
 
 namespace vitrine::detect {
 
+// Most pixels one forward pass may hold (batch x views per image x input area): 64 Mpixel
+// is a 768 MB input blob before the network's own activations.
+constexpr double kMaxForwardPixels = 64.0 * (1 << 20);
+
 struct DetectRunOptions {
   DetectorOptions detector;
   std::vector<std::string> inputs;  // image files/globs, or one video file

@@ -43,14 +43,16 @@ void DetectorOptions::Check() const {
   const bool darknet = !darknet_cfg.empty() || !darknet_weights.empty();
   p.Require(darknet != !onnx.empty(), "give either a darknet cfg + weights or an ONNX model (not both, not neither)");
   p.Require(!darknet || (!darknet_cfg.empty() && !darknet_weights.empty()), "a darknet model needs both cfg and weights");
-  p.Require(input_size.width >= 0 && input_size.height >= 0 && input_size.width % 32 == 0 && input_size.height % 32 == 0,
-            fmt::format("input size must be a multiple of 32, got {}x{}", input_size.width, input_size.height));
-  p.Require(conf_threshold >= 0 && conf_threshold <= 1, fmt::format("conf_threshold must be in [0, 1], got {}", conf_threshold));
-  p.Require(nms_threshold > 0 && nms_threshold <= 1, fmt::format("nms_threshold must be in (0, 1], got {}", nms_threshold));
-  p.Require(max_detections >= 0, "max_detections must be >= 0");
-  p.Require(tiles >= 0 && tiles <= 6, fmt::format("tiles must be in [0, 6], got {}", tiles));
-  p.Require(tile_overlap >= 0 && tile_overlap < 0.9, "tile_overlap must be in [0, 0.9)");
-  p.Require(threads >= 0, "threads must be >= 0");
+  p.Require(input_size.width >= 0 && input_size.height >= 0 && input_size.width % 32 == 0 && input_size.height % 32 == 0 &&
+                input_size.width <= kMaxInputSide && input_size.height <= kMaxInputSide,
+            fmt::format("--input-size must be a multiple of 32 in [32, {}] (0: the model's), got {}x{}", kMaxInputSide,
+                        input_size.width, input_size.height));
+  p.Require(conf_threshold >= 0 && conf_threshold <= 1, fmt::format("--conf must be in [0, 1], got {}", conf_threshold));
+  p.Require(nms_threshold > 0 && nms_threshold <= 1, fmt::format("--nms must be in (0, 1], got {}", nms_threshold));
+  p.Require(max_detections >= 0, fmt::format("--max-dets must be >= 0, got {}", max_detections));
+  p.Require(tiles >= 0 && tiles <= 6, fmt::format("--tiles must be in [0, 6], got {}", tiles));
+  p.Require(tile_overlap >= 0 && tile_overlap < 0.9, "tile overlap must be in [0, 0.9)");
+  p.Require(threads >= 0, fmt::format("--threads must be >= 0, got {}", threads));
   p.ThrowIfAny();
 }
 
@@ -131,6 +133,10 @@ struct Detector::Impl {
         std::string cfg = RewriteDarknetCfg(ReadFile(opt.darknet_cfg), 0.0f, &net_size);
         if (cfg.find("[net]") == std::string::npos && cfg.find("[network]") == std::string::npos)
           throw InputError(opt.darknet_cfg.string(), "not a darknet cfg (no [net] section)");
+        if (net_size.width < 0 || net_size.height < 0 || net_size.width > kMaxInputSide ||
+            net_size.height > kMaxInputSide)
+          throw InputError(opt.darknet_cfg.string(), fmt::format("[net] width/height {}x{} is not in [1, {}]",
+                                                                 net_size.width, net_size.height, kMaxInputSide));
         std::string weights = ReadFile(opt.darknet_weights);
         try {
           net = cv::dnn::readNetFromDarknet(cfg.data(), cfg.size(), weights.data(), weights.size());

@@ -13,6 +13,9 @@
 
 namespace vitrine::detect {
 
+// Largest network input side accepted (an input of 4096 x 4096 is already a 200 MB blob).
+constexpr int kMaxInputSide = 4096;
+
 enum class ResizeMode { kAuto, kStretch, kLetterbox };  // auto: stretch for darknet, letterbox for ONNX
 
 struct DetectorOptions {

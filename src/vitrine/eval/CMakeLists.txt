@@ -1,1 +1,1 @@
-vitrine_add_module(eval DEPS vitrine_core ${OpenCV_LIBS} TEST_DEPS vitrine_stereo)
+vitrine_add_module(eval DEPS vitrine_core ${OpenCV_LIBS} nlohmann_json::nlohmann_json TEST_DEPS vitrine_stereo)

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <cstdint>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <unordered_set>
@@ -16,10 +17,12 @@ using nlohmann::json;
 
 namespace {
 
+constexpr int64_t kMaxCocoImageSide = 1 << 20;
+
 json ParseJson(const std::string& text, const std::string& name) {
   try {
     return json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for numbers like 1e309
     throw InputError(name, fmt::format("not valid JSON ({})", e.what()));
   }
 }
@@ -34,12 +37,21 @@ const json& Field(const json& obj, const char* key, const std::string& name, con
 
 int64_t GetInt(const json& obj, const char* key, const std::string& name, const std::string& where) {
   const json& v = Field(obj, key, name, where);
-  if (v.is_number_integer() || v.is_number_unsigned()) return v.get<int64_t>();
+  if (v.is_number_unsigned() && v.get<uint64_t>() > static_cast<uint64_t>(INT64_MAX))
+    throw InputError(name, fmt::format("{}.{} is out of range, got {}", where, key, v.dump()));
+  if (v.is_number_integer()) return v.get<int64_t>();
   if (v.is_number_float()) {
     double d = v.get<double>();
     if (std::floor(d) == d && std::abs(d) < 9e15) return static_cast<int64_t>(d);
   }
   throw InputError(name, fmt::format("{}.{} must be an integer, got {}", where, key, v.dump()));
+}
+
+// An integer that must fit an int and lie in [lo, hi].
+int GetIntIn(const json& obj, const char* key, int64_t lo, int64_t hi, const std::string& name, const std::string& where) {
+  const int64_t v = GetInt(obj, key, name, where);
+  if (v < lo || v > hi) throw InputError(name, fmt::format("{}.{} must be in [{}, {}], got {}", where, key, lo, hi, v));
+  return static_cast<int>(v);
 }
 
 double GetNumber(const json& v, const std::string& name, const std::string& where) {
@@ -86,7 +98,9 @@ const CocoImage* CocoDataset::FindImage(int64_t id) const {
   return nullptr;
 }
 
-CocoDataset ParseCocoDataset(const std::string& text, const std::string& name) {
+namespace {
+
+CocoDataset ParseCocoDatasetJson(const std::string& text, const std::string& name) {
   json root = ParseJson(text, name);
   if (!root.is_object()) throw InputError(name, "a COCO instances file must be a JSON object (is this a results list?)");
   CocoDataset ds;
@@ -98,18 +112,19 @@ CocoDataset ParseCocoDataset(const std::string& text, const std::string& name) {
     im.id = GetInt(images[i], "id", name, where);
     if (images[i].contains("file_name") && images[i]["file_name"].is_string())
       im.file_name = images[i]["file_name"].get<std::string>();
-    if (images[i].contains("width")) im.width = static_cast<int>(GetInt(images[i], "width", name, where));
-    if (images[i].contains("height")) im.height = static_cast<int>(GetInt(images[i], "height", name, where));
+    // 0 = unknown (some converters write it); a size is positive.
+    if (images[i].contains("width")) im.width = GetIntIn(images[i], "width", 0, kMaxCocoImageSide, name, where);
+    if (images[i].contains("height")) im.height = GetIntIn(images[i], "height", 0, kMaxCocoImageSide, name, where);
     if (!image_ids.insert(im.id).second) throw InputError(name, fmt::format("{}: duplicate image id {}", where, im.id));
     ds.images.push_back(std::move(im));
   }
   std::set<int> category_ids;
-  if (root.contains("categories")) {
+  {
     const json& cats = GetArray(root, "categories", name);
     for (size_t i = 0; i < cats.size(); ++i) {
       std::string where = fmt::format("categories[{}]", i);
       CocoCategory c;
-      c.id = static_cast<int>(GetInt(cats[i], "id", name, where));
+      c.id = GetIntIn(cats[i], "id", INT32_MIN, INT32_MAX, name, where);
       const json& n = Field(cats[i], "name", name, where);
       if (!n.is_string()) throw InputError(name, where + ".name must be a string");
       c.name = n.get<std::string>();
@@ -120,7 +135,7 @@ CocoDataset ParseCocoDataset(const std::string& text, const std::string& name) {
     }
   }
   std::unordered_set<int64_t> ann_ids;
-  if (root.contains("annotations")) {
+  {
     const json& anns = GetArray(root, "annotations", name);
     for (size_t i = 0; i < anns.size(); ++i) {
       std::string where = fmt::format("annotations[{}]", i);
@@ -128,7 +143,7 @@ CocoDataset ParseCocoDataset(const std::string& text, const std::string& name) {
       CocoAnnotation ann;
       ann.id = GetInt(a, "id", name, where);
       ann.image_id = GetInt(a, "image_id", name, where);
-      ann.category_id = static_cast<int>(GetInt(a, "category_id", name, where));
+      ann.category_id = GetIntIn(a, "category_id", INT32_MIN, INT32_MAX, name, where);
       ann.bbox = GetBox(a, name, where);
       ann.area = a.contains("area") ? GetNumber(a["area"], name, where + ".area") : ann.bbox[2] * ann.bbox[3];
       if (a.contains("iscrowd")) ann.iscrowd = GetInt(a, "iscrowd", name, where) != 0;
@@ -139,7 +154,7 @@ CocoDataset ParseCocoDataset(const std::string& text, const std::string& name) {
       if (!ann_ids.insert(ann.id).second) throw InputError(name, fmt::format("{}: duplicate annotation id {}", where, ann.id));
       if (!image_ids.count(ann.image_id))
         throw InputError(name, fmt::format("{}: image_id {} is not in \"images\"", where, ann.image_id));
-      if (!category_ids.empty() && !category_ids.count(ann.category_id))
+      if (!category_ids.count(ann.category_id))
         throw InputError(name, fmt::format("{}: category_id {} is not in \"categories\"", where, ann.category_id));
       ds.annotations.push_back(std::move(ann));
     }
@@ -147,6 +162,16 @@ CocoDataset ParseCocoDataset(const std::string& text, const std::string& name) {
   if (root.contains("info")) ds.info_json = root["info"].dump();
   if (root.contains("licenses")) ds.licenses_json = root["licenses"].dump();
   return ds;
+}
+
+}  // namespace
+
+CocoDataset ParseCocoDataset(const std::string& text, const std::string& name) {
+  try {
+    return ParseCocoDatasetJson(text, name);
+  } catch (const json::exception& e) {  // a type or range error the field checks did not foresee
+    throw InputError(name, fmt::format("malformed COCO instances file ({})", e.what()));
+  }
 }
 
 CocoDataset ReadCocoDataset(const std::filesystem::path& path) { return ParseCocoDataset(ReadFile(path), path.string()); }
@@ -182,7 +207,9 @@ void WriteCocoDataset(const std::filesystem::path& path, const CocoDataset& ds) 
   WriteFileAtomically(path, CocoDatasetToJson(ds));
 }
 
-std::vector<CocoAnnotation> ParseCocoResults(const std::string& text, const std::string& name) {
+namespace {
+
+std::vector<CocoAnnotation> ParseCocoResultsJson(const std::string& text, const std::string& name) {
   json root = ParseJson(text, name);
   if (!root.is_array()) throw InputError(name, "a COCO results file must be a JSON list of detections");
   std::vector<CocoAnnotation> dets;
@@ -193,13 +220,23 @@ std::vector<CocoAnnotation> ParseCocoResults(const std::string& text, const std:
     CocoAnnotation d;
     d.id = static_cast<int64_t>(i) + 1;
     d.image_id = GetInt(r, "image_id", name, where);
-    d.category_id = static_cast<int>(GetInt(r, "category_id", name, where));
+    d.category_id = GetIntIn(r, "category_id", INT32_MIN, INT32_MAX, name, where);
     d.bbox = GetBox(r, name, where);
     d.score = GetNumber(Field(r, "score", name, where), name, where + ".score");
     d.area = d.bbox[2] * d.bbox[3];
     dets.push_back(d);
   }
   return dets;
+}
+
+}  // namespace
+
+std::vector<CocoAnnotation> ParseCocoResults(const std::string& text, const std::string& name) {
+  try {
+    return ParseCocoResultsJson(text, name);
+  } catch (const json::exception& e) {
+    throw InputError(name, fmt::format("malformed COCO results file ({})", e.what()));
+  }
 }
 
 std::vector<CocoAnnotation> ReadCocoResults(const std::filesystem::path& path) {

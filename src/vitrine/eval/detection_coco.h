@@ -48,9 +48,10 @@ struct CocoDataset {
   const CocoImage* FindImage(int64_t id) const;
 };
 
-// Reads an instances file (images, annotations, categories). Throws InputError
-// naming `path` for unreadable files, bad JSON, missing fields, wrong types,
-// duplicate ids or annotations that reference unknown images.
+// Reads an instances file (images, annotations, categories: all three lists are
+// required, an empty list is fine). Throws InputError naming `path` for unreadable
+// files, bad JSON, missing fields, wrong types, out-of-range numbers (negative image
+// sizes), duplicate ids or annotations that reference unknown images or categories.
 CocoDataset ReadCocoDataset(const std::filesystem::path& path);
 CocoDataset ParseCocoDataset(const std::string& json_text, const std::string& name);
 void WriteCocoDataset(const std::filesystem::path& path, const CocoDataset& dataset);

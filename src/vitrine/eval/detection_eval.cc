@@ -64,8 +64,8 @@ double SafeDiv(double a, double b) { return b > 0 ? a / b : 0.0; }
 
 void DetectionEvalOptions::Check() const {
   ProblemList p("detection evaluation options");
-  p.Require(score_threshold >= 0 && score_threshold <= 1, fmt::format("score_threshold must be in [0, 1], got {}", score_threshold));
-  p.Require(match_iou > 0 && match_iou <= 1, fmt::format("match_iou must be in (0, 1], got {}", match_iou));
+  p.Require(score_threshold >= 0 && score_threshold <= 1, fmt::format("--score must be in [0, 1], got {}", score_threshold));
+  p.Require(match_iou > 0 && match_iou <= 1, fmt::format("--iou must be in (0, 1], got {}", match_iou));
   p.Require(max_dets[0] > 0 && max_dets[0] <= max_dets[1] && max_dets[1] <= max_dets[2],
             "max_dets must be positive and increasing");
   p.ThrowIfAny();
@@ -205,9 +205,10 @@ DetectionEvalResult EvaluateDetections(const CocoDataset& gt, const std::vector<
 
   std::set<int64_t> img_set;
   for (const auto& im : gt.images) img_set.insert(im.id);
-  for (const auto& d : detections)
-    if (!img_set.count(d.image_id))
-      throw InputError("detections", fmt::format("image_id {} is not in the ground truth", d.image_id));
+  for (size_t i = 0; i < detections.size(); ++i)
+    if (!img_set.count(detections[i].image_id))
+      throw InputError(opt.detections_name, fmt::format("[{}]: image_id {} is not in the ground truth {}", i,
+                                                        detections[i].image_id, opt.ground_truth_name));
   std::vector<int64_t> img_ids(img_set.begin(), img_set.end());
 
   std::set<int> cat_set;

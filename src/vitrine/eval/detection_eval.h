@@ -22,6 +22,9 @@ struct DetectionEvalOptions {
   // IoU needed for a match in those thresholded figures.
   double match_iou = 0.5;
   std::array<int, 3> max_dets{1, 10, 100};
+  // Names of the inputs for messages (usually their paths).
+  std::string ground_truth_name = "ground truth";
+  std::string detections_name = "detections";
   void Check() const;
 };
 

@@ -201,6 +201,17 @@ TEST(DetectionEval, GreedyMatchingTakesBestIouAndCountsConfusion) {
 TEST(DetectionEval, RejectsDetectionsOnUnknownImages) {
   CocoDataset gt = MakeGt({Gt(1, 1, 1, {0, 0, 10, 10})});
   EXPECT_THROW(EvaluateDetections(gt, {Det(7, 1, {0, 0, 10, 10}, 0.5)}), InputError);
+  DetectionEvalOptions opt;
+  opt.ground_truth_name = "gt.json";
+  opt.detections_name = "dets.json";
+  try {
+    EvaluateDetections(gt, {Det(1, 1, {0, 0, 10, 10}, 0.5), Det(7, 1, {0, 0, 10, 10}, 0.5)}, opt);
+    ADD_FAILURE() << "a detection on an unknown image was accepted";
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_EQ(m.rfind("dets.json: [1]: image_id 7", 0), 0u) << m;
+    EXPECT_NE(m.find("gt.json"), std::string::npos) << m;
+  }
 }
 
 TEST(DetectionCoco, MalformedFilesNameTheProblem) {
@@ -218,10 +229,25 @@ TEST(DetectionCoco, MalformedFilesNameTheProblem) {
   };
   expect_error("{not json", "not valid JSON", false);
   expect_error("[]", "JSON object", false);
-  expect_error(R"({"images":[{"id":1}],"annotations":[{"id":1,"image_id":2,"category_id":1,"bbox":[0,0,1,1]}]})",
+  const std::string cats = R"("categories":[{"id":1,"name":"person"}])";
+  expect_error(R"({"images":[{"id":1}],"annotations":[{"id":1,"image_id":2,"category_id":1,"bbox":[0,0,1,1]}],)" + cats + "}",
                "image_id 2", false);
-  expect_error(R"({"images":[{"id":1}],"annotations":[{"id":1,"image_id":1,"category_id":1,"bbox":[0,0,1]}]})",
+  expect_error(R"({"images":[{"id":1}],"annotations":[{"id":1,"image_id":1,"category_id":1,"bbox":[0,0,1]}],)" + cats + "}",
                "annotations[0].bbox", false);
+  // Ground truth: all three lists are required, sizes are not negative, categories are known.
+  expect_error(R"({"images":[{"id":1}],)" + cats + "}", "\"annotations\"", false);
+  expect_error(R"({"images":[{"id":1}],"annotations":[]})", "\"categories\"", false);
+  expect_error(R"({"images":[{"id":1,"width":-5,"height":4}],"annotations":[],)" + cats + "}", "images[0].width", false);
+  expect_error(R"({"images":[{"id":1,"width":5,"height":3000000000}],"annotations":[],)" + cats + "}",
+               "images[0].height", false);
+  expect_error(R"({"images":[{"id":1}],"annotations":[{"id":1,"image_id":1,"category_id":3,"bbox":[0,0,1,1]}],)" + cats +
+                   "}",
+               "category_id 3", false);
+  expect_error(R"({"images":[{"id":18446744073709551615}],"annotations":[],)" + cats + "}", "images[0].id", false);
+  // Numbers beyond double's range are a JSON error naming the file (nlohmann throws out_of_range, not parse_error).
+  expect_error(R"({"images":[{"id":1,"width":1e309}],"annotations":[],)" + cats + "}", "1e309", false);
+  expect_error(R"([{"image_id":1,"category_id":1,"bbox":[1e309,0,1,1],"score":1}])", "1e309", true);
+  expect_error(R"([{"image_id":1,"category_id":99999999999,"bbox":[0,0,1,1],"score":1}])", "[0].category_id", true);
   expect_error(R"({"images":[{"id":1},{"id":1}]})", "duplicate image id", false);
   expect_error(R"([{"image_id":1,"category_id":1,"bbox":[0,0,1,1]}])", "score", true);
   expect_error(R"([{"image_id":"a","category_id":1,"bbox":[0,0,1,1],"score":1}])", "image_id", true);

@@ -155,7 +155,7 @@ StereoScene ReadStereoScene(const fs::path& dir) {
   json meta;
   try {
     meta = json::parse(ReadFile(meta_path));
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for numbers like 1e309
     throw InputError(meta_path.string(), fmt::format("malformed JSON ({})", e.what()));
   }
   if (!meta.is_object()) throw InputError(meta_path.string(), "must hold a JSON object");
@@ -231,14 +231,19 @@ StereoScene ReadStereoScene(const fs::path& dir) {
   }
 
   if (auto md = OptionalNumber(meta, "max_disp", meta_path)) {
-    if (!(*md >= 1) || *md != std::floor(*md) || *md > 1 << 16) {
-      throw InputError(meta_path.string(), fmt::format("\"max_disp\" must be a positive integer, got {}", *md));
+    if (!(*md >= 1) || *md != std::floor(*md) || *md > kMaxSceneDisparities) {
+      throw InputError(meta_path.string(),
+                       fmt::format("\"max_disp\" must be an integer in [1, {}], got {}", kMaxSceneDisparities, *md));
     }
     scene.max_disp = static_cast<int>(*md);
   } else {
     double mx = 0;
     const cv::Mat valid = (scene.gt == scene.gt) & (scene.gt != kNoGt);
     if (cv::countNonZero(valid) > 0) cv::minMaxLoc(scene.gt, nullptr, &mx, nullptr, nullptr, valid);
+    if (mx >= kMaxSceneDisparities) {
+      throw InputError(gt_path.string(), fmt::format("largest disparity {} is beyond {} (and meta.json gives no "
+                                                     "\"max_disp\")", mx, kMaxSceneDisparities));
+    }
     scene.max_disp = static_cast<int>(std::floor(mx)) + 1;
     spdlog::warn("{}: no \"max_disp\"; using {} (largest GT disparity + 1)", meta_path.string(), scene.max_disp);
   }

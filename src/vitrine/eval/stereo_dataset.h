@@ -11,6 +11,10 @@
 
 namespace vitrine::eval {
 
+// Largest search range a scene may ask for (max_disp, or its largest GT disparity + 1):
+// S-ELAS searches at most 1024 disparities.
+constexpr int kMaxSceneDisparities = 1024;
+
 struct StereoScene {
   std::string name;      // meta "scene", else the folder name
   fs::path dir;

@@ -95,8 +95,8 @@ fs::path ExpandDisparityPattern(const std::string& pattern, const std::string& s
 
 void StereoEvalOptions::Check() const {
   ProblemList problems("stereo evaluation options");
-  problems.Require(error_map_threshold_px > 0, "error-map threshold must be > 0");
-  problems.Require(repeat >= 1 && repeat <= 1000, fmt::format("repeat must be in [1, 1000], got {}", repeat));
+  problems.Require(std::isfinite(error_map_threshold_px) && error_map_threshold_px > 0, "--error-threshold must be > 0");
+  problems.Require(repeat >= 1 && repeat <= 1000, fmt::format("--repeat must be in [1, 1000], got {}", repeat));
   problems.ThrowIfAny();
   metrics.Check();
 }
@@ -146,7 +146,11 @@ StereoEvalResult RunStereoEvaluation(const std::vector<fs::path>& scene_dirs,
         std::vector<double> run_ms;
         for (int k = 0; k < options.repeat; ++k) {
           const auto t0 = std::chrono::steady_clock::now();
-          disp = method.matcher(scene.left, scene.right, scene.max_disp);
+          try {
+            disp = method.matcher(scene.left, scene.right, scene.max_disp);
+          } catch (const InputError& e) {  // the matcher knows its images only by role ("left image")
+            throw InputError(scene.dir.string(), fmt::format("method '{}': {}", method.name, e.what()));
+          }
           run_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
         }
         row.time_ms = Median(run_ms);

@@ -54,8 +54,8 @@ MappingErrorStats ComputeErrorStats(const Correspondences& data, const std::vect
 
 void CrossValidationOptions::Check() const {
   ProblemList p("cross-validation options");
-  p.Require(folds >= 2, fmt::format("folds must be >= 2 (got {})", folds));
-  p.Require(max_train >= 0, "max train rows must be >= 0 (0: all)");
+  p.Require(folds >= 2, fmt::format("--folds must be >= 2, got {}", folds));
+  p.Require(max_train >= 0, fmt::format("--train-size must be >= 0 (0: all), got {}", max_train));
   p.ThrowIfAny();
 }
 

@@ -68,12 +68,13 @@ bool InterpolatePose(const Trajectory& traj, double t, Eigen::Isometry3d& pose) 
 void SyntheticFloorOptions::Check() const {
   ProblemList p("synthetic floor options");
   p.Require(width > 0 && height > 0 && fx > 0 && fy > 0, "image size and focal lengths must be > 0");
-  p.Require(camera_height > 0, "camera height must be > 0");
-  p.Require(pitch_deg > 5 && pitch_deg <= 90, "pitch must be in (5, 90] degrees so that the floor is visible");
-  p.Require(max_range > 0, "max range must be > 0");
-  p.Require(num_points >= 1, "num_points must be >= 1");
-  p.Require(noise_px >= 0 && outlier_px >= 0, "noise must be >= 0");
-  p.Require(outlier_fraction >= 0 && outlier_fraction < 0.5, "outlier fraction must be in [0, 0.5)");
+  p.Require(std::isfinite(camera_height) && camera_height > 0, "--camera-height must be > 0");
+  p.Require(pitch_deg > 5 && pitch_deg <= 90, "--pitch must be in (5, 90] degrees so that the floor is visible");
+  p.Require(std::isfinite(max_range) && max_range > 0, "--max-range must be > 0");
+  p.Require(num_points >= 1 && num_points <= 10'000'000, fmt::format("--points must be in [1, 10^7], got {}", num_points));
+  p.Require(std::isfinite(noise_px) && noise_px >= 0, "--noise-px must be >= 0");
+  p.Require(std::isfinite(outlier_px) && outlier_px >= 0, "--outlier-px must be >= 0");
+  p.Require(outlier_fraction >= 0 && outlier_fraction < 0.5, "--outliers must be in [0, 0.5)");
   p.ThrowIfAny();
 }
 
@@ -110,10 +111,11 @@ SyntheticFloor GenerateSyntheticFloor(const SyntheticFloorOptions& o) {
 
 void RgbdPlaneOptions::Check() const {
   ProblemList p("RGB-D plane options");
-  p.Require(max_points >= 10, "max_points must be >= 10");
-  p.Require(max_depth > 0, "max depth must be > 0");
-  p.Require(ransac_threshold > 0 && ransac_iterations >= 1, "RANSAC threshold and iterations must be > 0");
-  p.Require(max_tilt_deg > 0 && max_tilt_deg <= 90, "max tilt must be in (0, 90]");
+  p.Require(max_points >= 10, fmt::format("--points must be >= 10, got {}", max_points));
+  p.Require(max_depth > 0, "--max-depth must be > 0");
+  p.Require(std::isfinite(ransac_threshold) && ransac_threshold > 0, "--plane-threshold must be > 0");
+  p.Require(ransac_iterations >= 1, "RANSAC iterations must be >= 1");
+  p.Require(max_tilt_deg > 0 && max_tilt_deg <= 90, "--max-tilt must be in (0, 90]");
   p.ThrowIfAny();
 }
 
@@ -123,7 +125,7 @@ RgbdPlaneResult ExtractRgbdPlaneCorrespondences(const fs::path& dir, const RgbdP
   nlohmann::json meta;
   try {
     meta = nlohmann::json::parse(ReadFile(meta_path));
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error, and out_of_range for numbers like 1e309
     throw InputError(meta_path.string(), fmt::format("not valid JSON ({})", e.what()));
   }
   PinholeCamera cam;

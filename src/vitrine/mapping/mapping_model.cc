@@ -3,7 +3,10 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <nlohmann/json.hpp>
+#include <type_traits>
 
 #include "vitrine/core/error.h"
 #include "vitrine/mapping/hybrid_mlp.h"
@@ -16,6 +19,19 @@ namespace internal {
 template <typename T>
 T Get(const nlohmann::json& j, const char* key, const std::string& what) {
   if (!j.is_object() || !j.contains(key)) throw InputError(what, fmt::format("missing field '{}'", key));
+  if constexpr (std::is_integral_v<T>) {
+    // nlohmann's get<int> casts a float such as 1e300 unchecked (undefined behaviour).
+    const auto& v = j.at(key);
+    const bool in_range = v.is_number_unsigned() ? v.template get<std::uint64_t>() <= std::numeric_limits<T>::max()
+                          : v.is_number_integer()
+                              ? v.template get<std::int64_t>() >= static_cast<std::int64_t>(std::numeric_limits<T>::min()) &&
+                                    v.template get<std::int64_t>() <= static_cast<std::int64_t>(std::numeric_limits<T>::max())
+                              : false;
+    if (!in_range) {
+      throw InputError(what, fmt::format("field '{}' must be an integer in [{}, {}]", key, std::numeric_limits<T>::min(),
+                                         std::numeric_limits<T>::max()));
+    }
+  }
   try {
     return j.at(key).get<T>();
   } catch (const nlohmann::json::exception& e) {
@@ -111,12 +127,13 @@ std::unique_ptr<MappingModel> CreateMappingModel(const std::string& name, const 
   throw OptionsError(fmt::format("unknown mapping model '{}' (known:{})", name, known));
 }
 
-std::unique_ptr<MappingModel> LoadMappingModel(const fs::path& path) {
-  const std::string what = path.string();
+std::unique_ptr<MappingModel> LoadMappingModel(const fs::path& path) { return ParseMappingModel(ReadFile(path), path.string()); }
+
+std::unique_ptr<MappingModel> ParseMappingModel(const std::string& text, const std::string& what) {
   nlohmann::json j;
   try {
-    j = nlohmann::json::parse(ReadFile(path));
-  } catch (const nlohmann::json::parse_error& e) {
+    j = nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {  // parse_error, and out_of_range for numbers like 1e309
     throw InputError(what, fmt::format("not valid JSON ({})", e.what()));
   }
   const auto name = internal::Get<std::string>(j, "model", what);
@@ -128,7 +145,11 @@ std::unique_ptr<MappingModel> LoadMappingModel(const fs::path& path) {
   } catch (const OptionsError&) {
     throw InputError(what, fmt::format("unknown model '{}'", name));
   }
-  model->FromJson(j, what);
+  try {
+    model->FromJson(j, what);
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(what, fmt::format("malformed {} model ({})", name, e.what()));
+  }
   return model;
 }
 

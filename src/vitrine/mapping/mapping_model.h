@@ -90,6 +90,8 @@ std::unique_ptr<MappingModel> HomographyFromCamera(const PinholeCamera& camera, 
 
 // Reads a file written by Save; throws InputError naming it when it is malformed.
 std::unique_ptr<MappingModel> LoadMappingModel(const fs::path& path);
+// The same, from the file's text (`name` is used in error messages).
+std::unique_ptr<MappingModel> ParseMappingModel(const std::string& text, const std::string& name);
 
 // Affine standardisation of 2-D points: (p - mean) / scale per coordinate.
 struct Normalizer2d {

@@ -157,6 +157,21 @@ TEST(Models, LoadRejectsMalformedFiles) {
   EXPECT_THROW(LoadMappingModel(tmp / "missing.json"), InputError);
 }
 
+// Integer fields given as huge floats were cast to int unchecked (undefined behaviour; on x86 a
+// version of 1e300 read as INT_MIN). They are refused as what they are.
+TEST(Models, IntegerFieldsOutOfRangeAreRefused) {
+  for (const char* text : {R"({"model": "poly2", "format_version": 1e300})", R"({"model": "poly2", "format_version": 1.5})",
+                           R"({"model": "poly2", "format_version": 1, "degree": 4294967298})"}) {
+    try {
+      ParseMappingModel(text, "m.json");
+      ADD_FAILURE() << text << " loaded";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.input(), "m.json");
+      EXPECT_NE(std::string(e.what()).find("must be an integer"), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(Svr, RbfAndPolynomialKernelsFitSmoothMapping) {
   SyntheticFloorOptions o;
   o.num_points = 300;

@@ -244,11 +244,12 @@ Eigen::Matrix3d PlaneCamera::ImageFromPlane(double z) const {
 
 void YawOptions::Check() const {
   ProblemList p("yaw options");
-  p.Require(roi_margin >= 0 && roi_margin <= 1, "ROI margin must be in [0, 1]");
-  p.Require(sharpen_amount >= 0 && sharpen_sigma > 0, "sharpening must have amount >= 0 and sigma > 0");
+  p.Require(roi_margin >= 0 && roi_margin <= 1, "--margin must be in [0, 1]");
+  p.Require(std::isfinite(sharpen_amount) && sharpen_amount >= 0, "--sharpen must be >= 0");
+  p.Require(sharpen_sigma > 0, "sharpening sigma must be > 0");
   p.Require(grabcut_iterations >= 1, "GrabCut iterations must be >= 1");
   p.Require(morph_radius >= 0, "morphology radius must be >= 0");
-  p.Require(rectified_size >= 32 && rectified_size <= 2048, "rectified size must be in 32..2048");
+  p.Require(rectified_size >= 32 && rectified_size <= 2048, fmt::format("--view-size must be in 32..2048, got {}", rectified_size));
   p.Require(refine_window_deg > 0 && refine_window_deg < 45, "refine window must be in (0, 45) degrees");
   p.Require(flat_rectangularity > 0 && flat_rectangularity <= 1.01, "flat rectangularity must be in (0, 1]");
   p.ThrowIfAny();
@@ -269,6 +270,10 @@ YawResult EstimateYaw(const cv::Mat& image_in, const cv::Rect2d& box, const YawO
   }
   if (image.depth() != CV_8U) image.convertTo(image, CV_8U);
   YawResult r;
+  if (!std::isfinite(box.x) || !std::isfinite(box.y) || !std::isfinite(box.width) || !std::isfinite(box.height)) {
+    r.failure = "box has non-finite coordinates";
+    return r;
+  }
   const cv::Rect2d bounds(0, 0, image.cols, image.rows);
   const cv::Rect2d b = box & bounds;
   if (b.width < 4 || b.height < 4) {

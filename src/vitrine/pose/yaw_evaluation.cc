@@ -15,7 +15,8 @@
 namespace vitrine::pose {
 
 YawEvaluation EvaluateYawSynthetic(int n, const YawSceneOptions& scenes, const YawOptions& options, int threads) {
-  if (n < 1) throw OptionsError("yaw evaluation needs at least one scene");
+  if (n < 1 || n > 1'000'000) throw OptionsError(fmt::format("--synthetic must be in [1, 10^6] scenes, got {}", n));
+  if (threads < 0 || threads > 1024) throw OptionsError(fmt::format("--threads must be in [0, 1024], got {}", threads));
   scenes.Check();
   options.Check();
   YawEvaluation ev;

@@ -1,5 +1,7 @@
 #include "vitrine/pose/yaw_synthetic.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -61,9 +63,11 @@ void YawSceneOptions::Check() const {
   p.Require(width >= 64 && height >= 64 && fx > 0 && fy > 0, "image must be at least 64x64 with positive focal lengths");
   p.Require(min_elevation_deg >= 10 && max_elevation_deg <= 89 && min_elevation_deg <= max_elevation_deg, "elevation range must lie in [10, 89] degrees");
   p.Require(max_relative_yaw_deg >= 0 && max_relative_yaw_deg < 90, "max relative yaw must be in [0, 90)");
-  p.Require(max_clutter >= 0 && noise_sigma >= 0 && box_jitter >= 0 && box_jitter < 0.3, "clutter, noise and jitter must be >= 0 (jitter < 0.3)");
-  p.Require(!classes.empty(), "at least one class");
-  for (const auto& c : classes) p.Require(c == "keyboard" || c == "laptop" || c == "monitor", "unknown class '" + c + "' (keyboard, laptop, monitor)");
+  p.Require(max_clutter >= 0 && max_clutter <= 1000, fmt::format("--clutter must be in [0, 1000], got {}", max_clutter));
+  p.Require(std::isfinite(noise_sigma) && noise_sigma >= 0, "--noise must be >= 0");
+  p.Require(box_jitter >= 0 && box_jitter < 0.3, "--box-jitter must be in [0, 0.3)");
+  p.Require(!classes.empty(), "--classes needs at least one class");
+  for (const auto& c : classes) p.Require(c == "keyboard" || c == "laptop" || c == "monitor", "--classes: unknown class '" + c + "' (keyboard, laptop, monitor)");
   p.ThrowIfAny();
 }
 

@@ -4,12 +4,29 @@
 #include <opencv2/imgproc.hpp>
 
 #include "vitrine/core/error.h"
+#include "vitrine/pose/plane_camera_io.h"
 #include "vitrine/pose/yaw_estimator.h"
 #include "vitrine/pose/yaw_evaluation.h"
 #include "vitrine/pose/yaw_synthetic.h"
 
 namespace vitrine::pose {
 namespace {
+
+// Found reviewing the fuzzed parsers: "width": 1e300 went through nlohmann's unchecked
+// float-to-int cast (undefined behaviour) and came out as a garbage size.
+TEST(PlaneCameraIo, ImageSizeMustBeANonNegativeInteger) {
+  const std::string rest = R"("fx": 500, "fy": 500, "cx": 320, "cy": 240, "plane_from_camera": [1,0,0,0, 0,1,0,0, 0,0,1,2, 0,0,0,1])";
+  for (const char* width : {"1e300", "-4", "2.5", "\"640\""}) {
+    try {
+      ParsePlaneCamera("{" + rest + R"(, "width": )" + width + "}", "cam.json");
+      ADD_FAILURE() << "width " << width << " accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.input(), "cam.json");
+      EXPECT_NE(std::string(e.what()).find("width must be a non-negative integer"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_EQ(ParsePlaneCamera("{" + rest + R"(, "width": 640})", "cam.json").camera.width, 640);
+}
 
 TEST(YawSynthetic, ScenesAreReproducibleAndVaried) {
   YawSceneOptions o;

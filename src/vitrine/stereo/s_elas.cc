@@ -87,6 +87,9 @@ T ParseNumber(std::string_view name, std::string_view text) {
     if constexpr (std::is_same_v<T, int>) value = std::stoi(s, &pos);
     else value = static_cast<T>(std::stod(s, &pos));
     if (pos != s.size()) throw std::invalid_argument("trailing");
+    if constexpr (!std::is_same_v<T, int>) {
+      if (!std::isfinite(value)) throw std::out_of_range("not finite");
+    }
     return value;
   } catch (const std::exception&) {
     throw OptionsError(fmt::format("parameter {}: '{}' is not a valid {}", name, text,
@@ -135,7 +138,7 @@ cv::Mat ToGray8(const cv::Mat& image) {
   return gray;
 }
 
-void RequireImage(const cv::Mat& image, const char* which) {
+void RequireImage(const cv::Mat& image, const std::string& which) {
   if (image.empty()) throw InputError(which, "image is empty");
   if (image.depth() != CV_8U || (image.channels() != 1 && image.channels() != 3 && image.channels() != 4))
     throw InputError(which, "needs an 8-bit grey or colour image");
@@ -164,6 +167,7 @@ void SElasOptions::Check() const {
   p.Require(median_radius >= 0, "median_radius must be >= 0");
   p.Require(smooth_radius >= 0 && smooth_sigma > 0, "smoothing: radius >= 0, sigma > 0");
   p.Require(rectification_tolerance_px > 0, "rectification_tolerance_px must be > 0");
+  p.Require(threads <= 1024, fmt::format("--threads must be <= 1024, got {}", threads));
   p.ThrowIfAny();
   SupportOptions s = support;
   s.disp_min = disp_min, s.disp_max = disp_max;
@@ -173,6 +177,21 @@ void SElasOptions::Check() const {
   d.Check();
   hole.Check();
   if (msrcr) msrcr_options.Check();
+}
+
+void CheckSElasInputs(const cv::Mat& left, const cv::Mat& right, const SElasOptions& options, const std::string& left_name,
+                      const std::string& right_name) {
+  RequireImage(left, left_name);
+  RequireImage(right, right_name);
+  if (left.size() != right.size())
+    throw InputError(right_name, fmt::format("size {}x{} differs from the left image's {}x{} ({})", right.cols, right.rows,
+                                             left.cols, left.rows, left_name));
+  if (left.total() > static_cast<std::size_t>(kMaxSElasPixels))
+    throw InputError(left_name, fmt::format("{}x{} is beyond S-ELAS's limit of {} Mpixel", left.cols, left.rows,
+                                            kMaxSElasPixels >> 20));
+  if (std::min(options.disp_max, left.cols - 1) <= options.disp_min)
+    throw InputError(left_name, fmt::format("too narrow ({} px) for disparities from {} (--min-disp)", left.cols,
+                                            options.disp_min));
 }
 
 std::vector<std::string> SElasPresetNames() { return {"robotics", "dense", "middlebury"}; }
@@ -241,37 +260,55 @@ void SetParamAssignment(SElasOptions& options, std::string_view assignment) {
   SetParam(options, assignment.substr(0, eq), assignment.substr(eq + 1));
 }
 
-void LoadParamsYaml(const fs::path& path, SElasOptions& options) {
-  const std::string text = ReadFile(path);
+namespace {
+
+void ApplyParamsYaml(const cv::FileNode& root, const std::string& name, SElasOptions& options) {
+  if (!root["preset"].empty()) {
+    if (!root["preset"].isString()) throw InputError(name, "preset must be a name (robotics, dense, middlebury)");
+    const int threads = options.threads;
+    options = SElasPreset(static_cast<std::string>(root["preset"]));
+    options.threads = threads;
+  }
+  for (const auto& node : root) {
+    const std::string key = node.name();
+    if (key == "preset") continue;
+    std::string value;
+    if (node.isString()) value = static_cast<std::string>(node);
+    else if (node.isInt()) value = std::to_string(static_cast<int>(node));
+    else if (node.isReal()) value = fmt::format("{}", static_cast<double>(node));
+    else throw InputError(name, fmt::format("parameter {} must be a scalar", key));
+    try {
+      SetParam(options, key, value);
+    } catch (const OptionsError& e) {
+      throw InputError(name, e.what());
+    }
+  }
+}
+
+}  // namespace
+
+void LoadParamsYaml(const fs::path& path, SElasOptions& options) { ParseParamsYaml(ReadFile(path), path.string(), options); }
+
+void ParseParamsYaml(const std::string& text, const std::string& name, SElasOptions& options) {
   cv::FileStorage fsr;
   try {
     std::string content = text;
     if (content.rfind("%YAML", 0) != 0) content = "%YAML:1.0\n---\n" + content;
     fsr.open(content, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
   } catch (const cv::Exception& e) {
-    throw InputError(path.string(), fmt::format("not a valid YAML parameter file: {}", e.err));
+    throw InputError(name, fmt::format("not a valid YAML parameter file: {}", e.err));
+  } catch (const std::exception& e) {  // OpenCV's YAML parser lets e.g. std::length_error through
+    throw InputError(name, fmt::format("not a valid YAML parameter file: {}", e.what()));
   }
-  if (!fsr.isOpened()) throw InputError(path.string(), "not a valid YAML parameter file");
+  if (!fsr.isOpened()) throw InputError(name, "not a valid YAML parameter file");
   const cv::FileNode root = fsr.root();
-  if (!root.isMap()) throw InputError(path.string(), "expected a map of name: value");
-  if (!root["preset"].empty()) {
-    const int threads = options.threads;
-    options = SElasPreset(static_cast<std::string>(root["preset"]));
-    options.threads = threads;
-  }
-  for (const auto& node : root) {
-    const std::string name = node.name();
-    if (name == "preset") continue;
-    std::string value;
-    if (node.isString()) value = static_cast<std::string>(node);
-    else if (node.isInt()) value = std::to_string(static_cast<int>(node));
-    else if (node.isReal()) value = fmt::format("{}", static_cast<double>(node));
-    else throw InputError(path.string(), fmt::format("parameter {} must be a scalar", name));
-    try {
-      SetParam(options, name, value);
-    } catch (const OptionsError& e) {
-      throw InputError(path.string(), e.what());
-    }
+  if (!root.isMap()) throw InputError(name, "expected a map of name: value");
+  try {
+    ApplyParamsYaml(root, name, options);
+  } catch (const cv::Exception& e) {
+    throw InputError(name, fmt::format("not a valid YAML parameter file: {}", e.err));
+  } catch (const OptionsError& e) {  // an unknown preset or a bad value: the file's fault
+    throw InputError(name, e.what());
   }
 }
 
@@ -347,15 +384,10 @@ SElasMatcher::~SElasMatcher() = default;
 
 SElasResult SElasMatcher::Compute(const cv::Mat& left_in, const cv::Mat& right_in) {
   const SElasOptions& options = options_;
-  RequireImage(left_in, "left image");
-  RequireImage(right_in, "right image");
-  if (left_in.size() != right_in.size())
-    throw InputError("right image", fmt::format("size {}x{} differs from the left image's {}x{}", right_in.cols,
-                                                right_in.rows, left_in.cols, left_in.rows));
+  CheckSElasInputs(left_in, right_in, options, "left image", "right image");
   const int threads = ResolveThreadCount(options.threads);
   const int w = left_in.cols, h = left_in.rows;
   const int dmin = options.disp_min, dmax = std::min(options.disp_max, w - 1);
-  if (dmax <= dmin) throw InputError("left image", fmt::format("too narrow ({} px) for disparities from {}", w, dmin));
   SElasResult result;
   Timer timer(result.stage_ms, result.stage_cpu_ms);
 

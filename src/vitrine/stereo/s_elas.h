@@ -6,6 +6,7 @@
 //
 // Output: CV_32F disparity of the left image (and of the right one when asked),
 // +inf = no estimate. Deterministic: bit-identical for any thread count.
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -81,6 +82,8 @@ void SetParam(SElasOptions& options, std::string_view name, std::string_view val
 void SetParamAssignment(SElasOptions& options, std::string_view assignment);
 // YAML (OpenCV FileStorage) map of name: value; an optional "preset" key is applied first.
 void LoadParamsYaml(const fs::path& path, SElasOptions& options);
+// The same, from the file's text (`name` is used in error messages).
+void ParseParamsYaml(const std::string& text, const std::string& name, SElasOptions& options);
 
 struct RectificationReport {
   bool checked = false;
@@ -108,6 +111,16 @@ struct SElasResult {
   RectificationReport rectification;
   double Density() const;  // share of valid left pixels
 };
+
+// Most pixels per view S-ELAS takes: `vitrine stereo` peaks at about 210 bytes a pixel
+// (222 MB at 1024 x 1024), so 16 Mpixel is some 3.5 GB.
+constexpr std::int64_t kMaxSElasPixels = std::int64_t{16} << 20;
+
+// The input checks of ComputeSElas, with the images' names (paths) for the messages:
+// 8-bit grey/colour, at least 16x16, the same size, at most kMaxSElasPixels, wider
+// than the smallest disparity.
+void CheckSElasInputs(const cv::Mat& left, const cv::Mat& right, const SElasOptions& options, const std::string& left_name,
+                      const std::string& right_name);
 
 // left/right: 8-bit grey or BGR, same size. Throws InputError for bad input.
 SElasResult ComputeSElas(const cv::Mat& left, const cv::Mat& right, const SElasOptions& options);

@@ -152,6 +152,25 @@ TEST(SElas, RejectsBadInput) {
   EXPECT_THROW(ComputeSElas(a, a, o), OptionsError);
 }
 
+TEST(SElas, InputChecksNameTheGivenFiles) {
+  auto message = [](const cv::Mat& l, const cv::Mat& r, int min_disp) -> std::string {
+    SElasOptions o = Preset("dense", 64);
+    o.disp_min = min_disp;
+    try {
+      CheckSElasInputs(l, r, o, "dir/l.png", "dir/r.png");
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "(accepted)";
+  };
+  const cv::Mat ok(40, 60, CV_8UC1, cv::Scalar(1)), tiny(1, 1, CV_8UC1, cv::Scalar(1));
+  EXPECT_EQ(message(tiny, tiny, 0).rfind("dir/l.png: image too small (1x1)", 0), 0u) << message(tiny, tiny, 0);
+  EXPECT_EQ(message(ok, tiny, 0).rfind("dir/r.png:", 0), 0u) << message(ok, tiny, 0);
+  EXPECT_EQ(message(ok, cv::Mat(40, 61, CV_8UC1), 0).rfind("dir/r.png: size 61x40 differs", 0), 0u);
+  EXPECT_EQ(message(ok, ok, 59).rfind("dir/l.png: too narrow", 0), 0u) << message(ok, ok, 59);
+  EXPECT_EQ(message(ok, ok, 0), "(accepted)");
+}
+
 TEST(SElasParams, PresetsDiffer) {
   EXPECT_EQ(SElasPreset("middlebury").hole.max_run, SElasPreset("dense").hole.max_run);
   EXPECT_GT(SElasPreset("robotics").hole.max_run, 0);
@@ -183,6 +202,10 @@ TEST(SElasParams, SetAndListEveryParameter) {
   EXPECT_THROW(SetParam(o, "speckle_size", "big"), OptionsError);
   EXPECT_THROW(SetParam(o, "msrcr", "maybe"), OptionsError);
   EXPECT_THROW(SetParamAssignment(o, "beta"), OptionsError);
+  // Non-finite numbers (std::stod reads "nan" and "inf") and float overflow are refused.
+  EXPECT_THROW(SetParam(o, "beta", "nan"), OptionsError);
+  EXPECT_THROW(SetParam(o, "descriptor_scale", "inf"), OptionsError);
+  EXPECT_THROW(SetParam(o, "speckle_similarity", "1e300"), OptionsError);  // a float
 }
 
 TEST(SElasParams, YamlFile) {
@@ -208,6 +231,17 @@ TEST(SElasParams, YamlFile) {
   }
   EXPECT_THROW(LoadParamsYaml(dir / "broken.yaml", o), InputError);
   EXPECT_THROW(LoadParamsYaml(dir / "missing.yaml", o), InputError);
+  // An unknown preset or a list instead of a map is the file's fault (InputError naming it), not a bad option.
+  // "%YAML:1.\n   s:4\n   :" makes OpenCV's YAML parser throw std::length_error, not a cv::Exception
+  // (found by fuzz/classes_fuzz and fuzz/stereo_calibration_fuzz).
+  for (const char* text : {"preset: bogus\n", "preset: [1, 2]\n", "- 1\n- 2\n", "beta: .nan\n", "%YAML:1.\n   s:4\n   :"}) {
+    try {
+      ParseParamsYaml(text, "params.yaml", o);
+      ADD_FAILURE() << "accepted: " << text;
+    } catch (const InputError& e) {
+      EXPECT_EQ(std::string(e.what()).rfind("params.yaml", 0), 0u) << e.what();
+    }
+  }
 }
 
 // Accuracy regression on real data: bad-2.0 (no estimate = bad) on the scene's mask.

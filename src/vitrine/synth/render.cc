@@ -1,5 +1,6 @@
 #include "vitrine/synth/render.h"
 
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -39,6 +40,12 @@ inline double Footprint(const Hit& hit, const Ray& ray, double focal, int supers
 
 RenderedView RenderWithCaster(const RayCaster& caster, const PinholeCamera& cam, const Eigen::Isometry3d& pose,
                               const RenderOptions& o) {
+  const std::int64_t pixels = static_cast<std::int64_t>(cam.width) * cam.height;
+  if (pixels > kMaxSynthPixels || pixels * o.supersample * o.supersample > kMaxSynthSamples) {
+    throw OptionsError(fmt::format("{}x{} at --supersample {} is {} Msamples per view; the limit is {} Mpixel and {} Msamples",
+                                   cam.width, cam.height, o.supersample, (pixels * o.supersample * o.supersample) >> 20,
+                                   kMaxSynthPixels >> 20, kMaxSynthSamples >> 20));
+  }
   RenderedView out;
   out.color.create(cam.height, cam.width, CV_8UC3);
   out.depth.create(cam.height, cam.width, CV_32F);
@@ -108,23 +115,25 @@ cv::Mat DisparityFromDepth(const cv::Mat& depth, double fb) {
 
 void RenderOptions::Check() const {
   ProblemList problems("render options");
-  problems.Require(supersample >= 1 && supersample <= 8, "supersample must be in [1, 8]");
+  problems.Require(supersample >= 1 && supersample <= 8, "--supersample must be in [1, 8]");
   problems.Require(std::isfinite(light_scale) && light_scale >= 0, "light_scale must be >= 0");
   problems.Require(std::isfinite(exposure) && exposure > 0, "exposure must be > 0");
   problems.Require(std::isfinite(bias), "bias must be finite");
-  problems.Require(std::isfinite(noise_sigma) && noise_sigma >= 0, "noise_sigma must be >= 0");
+  problems.Require(std::isfinite(noise_sigma) && noise_sigma >= 0, "--noise must be >= 0");
   problems.ThrowIfAny();
 }
 
 void StereoRigSpec::Check() const {
   ProblemList problems("stereo rig");
-  problems.Require(width >= 16 && width <= 16384, "width must be in [16, 16384]");
-  problems.Require(height >= 16 && height <= 16384, "height must be in [16, 16384]");
-  problems.Require(std::isfinite(focal) && focal >= 0, "focal must be >= 0 (0 = automatic)");
-  problems.Require(max_disp > 0 || (std::isfinite(baseline) && baseline > 0), "baseline must be > 0");
-  problems.Require(max_disp >= 0 && max_disp <= 1024, "max_disp must be in [0, 1024] (0 = use the baseline)");
-  problems.Require(max_disp == 0 || max_disp >= 8, "max_disp must be >= 8 when given");
-  problems.Require(std::isfinite(right_gain) && right_gain > 0, "right_gain must be > 0");
+  problems.Require(width >= 16 && width <= 16384, fmt::format("--width must be in [16, 16384], got {}", width));
+  problems.Require(height >= 16 && height <= 16384, fmt::format("--height must be in [16, 16384], got {}", height));
+  problems.Require(static_cast<std::int64_t>(width) * height <= kMaxSynthPixels,
+                   fmt::format("--width x --height must be at most {} Mpixel, got {}x{}", kMaxSynthPixels >> 20, width, height));
+  problems.Require(std::isfinite(focal) && focal >= 0, "--focal must be >= 0 (0 = automatic)");
+  problems.Require(max_disp > 0 || (std::isfinite(baseline) && baseline > 0), "--baseline must be > 0");
+  problems.Require(max_disp >= 0 && max_disp <= 1024, "--max-disp must be in [0, 1024] (0 = use the baseline)");
+  problems.Require(max_disp == 0 || max_disp >= 8, "--max-disp must be >= 8 when given");
+  problems.Require(std::isfinite(right_gain) && right_gain > 0, "--lighting-change must be > -1");
   problems.Require(std::isfinite(right_bias), "right_bias must be finite");
   problems.ThrowIfAny();
 }

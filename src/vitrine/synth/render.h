@@ -19,6 +19,13 @@
 
 namespace vitrine::synth {
 
+// Most pixels per rendered view: `synth stereo` needs about 140 bytes a pixel (measured at
+// 1024 x 1024: 149 MB), so 16 Mpixel is some 2.3 GB.
+constexpr std::int64_t kMaxSynthPixels = std::int64_t{16} << 20;
+// Most colour samples per view (pixels x supersample^2): 1920 x 1080 at --supersample 8; at
+// some 10 us a sample (one busy core) that is minutes, not hours.
+constexpr std::int64_t kMaxSynthSamples = std::int64_t{128} << 20;
+
 struct RenderOptions {
   int supersample = 1;          // K x K colour samples per pixel (anti-aliasing); GT stays from the centre ray
   int threads = 0;              // <= 0: all cores; the result does not depend on it

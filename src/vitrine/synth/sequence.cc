@@ -70,14 +70,16 @@ std::string Stamp(double t) { return fmt::format("{:.6f}", t); }
 
 void SequenceOptions::Check() const {
   ProblemList problems("sequence options");
-  problems.Require(frames >= 1 && frames <= 100000, "frames must be in [1, 100000]");
-  problems.Require(std::isfinite(fps) && fps > 0, "fps must be > 0");
-  problems.Require(width >= 16 && width <= 16384, "width must be in [16, 16384]");
-  problems.Require(height >= 16 && height <= 16384, "height must be in [16, 16384]");
-  problems.Require(std::isfinite(focal) && focal > 0, "focal must be > 0");
-  problems.Require(!stereo || (std::isfinite(baseline) && baseline > 0), "baseline must be > 0 for stereo");
+  problems.Require(frames >= 1 && frames <= 100000, fmt::format("--frames must be in [1, 100000], got {}", frames));
+  problems.Require(std::isfinite(fps) && fps > 0, "--fps must be > 0");
+  problems.Require(width >= 16 && width <= 16384, fmt::format("--width must be in [16, 16384], got {}", width));
+  problems.Require(height >= 16 && height <= 16384, fmt::format("--height must be in [16, 16384], got {}", height));
+  problems.Require(static_cast<std::int64_t>(width) * height <= kMaxSynthPixels,
+                   fmt::format("--width x --height must be at most {} Mpixel, got {}x{}", kMaxSynthPixels >> 20, width, height));
+  problems.Require(std::isfinite(focal) && focal > 0, "--focal must be > 0");
+  problems.Require(!stereo || (std::isfinite(baseline) && baseline > 0), "--baseline must be > 0 for --stereo");
   problems.Require(std::isfinite(lighting_change) && lighting_change >= 0 && lighting_change < 1,
-                   "lighting_change must be in [0, 1)");
+                   "--lighting-change must be in [0, 1)");
   problems.Require(std::isfinite(person_speed) && person_speed > 0, "person_speed must be > 0");
   problems.ThrowIfAny();
   render.Check();

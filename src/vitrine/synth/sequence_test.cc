@@ -247,7 +247,7 @@ TEST(SynthSequence, BadOptionsAreReported) {
     const std::string msg = e.what();
     EXPECT_NE(msg.find("frames"), std::string::npos) << msg;
     EXPECT_NE(msg.find("fps"), std::string::npos) << msg;
-    EXPECT_NE(msg.find("lighting_change"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("--lighting-change"), std::string::npos) << msg;
   }
   EXPECT_THROW(ParseTrajectoryKind("spiral"), OptionsError);
 }

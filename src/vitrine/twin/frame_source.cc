@@ -135,9 +135,9 @@ class SyntheticOfficeSource final : public FrameSource {
 
 void CheckVideoOptions(const VideoSourceOptions& o) {
   ProblemList p("frame source options");
-  p.Require(o.fps >= 0 && o.fps < 1000, "fps in [0, 1000)");
-  p.Require(o.stride >= 1, "stride must be >= 1");
-  p.Require(o.max_frames >= 0, "max frames must be >= 0");
+  p.Require(o.fps >= 0 && o.fps < 1000, "--fps must be in [0, 1000)");
+  p.Require(o.stride >= 1, "--stride must be >= 1");
+  p.Require(o.max_frames >= 0, "--max-frames must be >= 0");
   p.ThrowIfAny();
 }
 
@@ -147,8 +147,9 @@ void SyntheticOfficeOptions::Check() const {
   world.Check();
   camera.Check();
   ProblemList p("synthetic office options");
-  p.Require(duration_s >= 0 && frame_interval_s > 0, "duration >= 0 and frame interval > 0");
-  p.Require(duration_s / frame_interval_s <= 1e6, "at most a million frames");
+  p.Require(std::isfinite(duration_s) && duration_s >= 0, "--duration must be >= 0");
+  p.Require(std::isfinite(frame_interval_s) && frame_interval_s > 0, "--frame-interval must be > 0");
+  p.Require(duration_s / frame_interval_s <= 1e6, "--duration / --frame-interval: at most a million frames");
   p.ThrowIfAny();
 }
 

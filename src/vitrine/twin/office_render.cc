@@ -1,7 +1,10 @@
 #include "vitrine/twin/office_render.h"
 
+#include <fmt/format.h>
+
 #include <Eigen/Geometry>
 #include <cmath>
+#include <cstdint>
 #include <map>
 
 #include "vitrine/core/error.h"
@@ -52,9 +55,12 @@ struct SceneWriter {
 
 void OfficeCameraOptions::Check() const {
   ProblemList p("office camera options");
-  p.Require(width >= 64 && height >= 48 && width <= 8192 && height <= 8192, "image size in 64x48 .. 8192x8192");
-  p.Require(focal >= 0, "focal must be >= 0");
-  p.Require(supersample >= 1 && supersample <= 8, "supersample in 1..8");
+  p.Require(width >= 64 && height >= 48 && width <= 8192 && height <= 8192,
+            fmt::format("--width x --height must be in 64x48 .. 8192x8192, got {}x{}", width, height));
+  p.Require(static_cast<std::int64_t>(width) * height <= synth::kMaxSynthPixels,
+            fmt::format("--width x --height must be at most {} Mpixel, got {}x{}", synth::kMaxSynthPixels >> 20, width, height));
+  p.Require(std::isfinite(focal) && focal >= 0, "focal must be >= 0");
+  p.Require(supersample >= 1 && supersample <= 8, fmt::format("--supersample must be in 1..8, got {}", supersample));
   p.Require(noise_sigma >= 0 && min_visible_pixels >= 1, "noise >= 0, min visible pixels >= 1");
   p.ThrowIfAny();
 }

@@ -12,9 +12,11 @@ namespace vitrine::twin {
 
 void OfficeSimulationOptions::Check() const {
   ProblemList p("office simulation options");
-  p.Require(duration_s > 0 && frame_interval_s > 0, "duration and frame interval must be > 0");
-  p.Require(duration_s / frame_interval_s <= 10'000'000, "at most 10 million frames");
-  p.Require(desks >= 1 && desks <= 64 && people >= 0 && people <= 64, "desks in 1..64, people in 0..64");
+  p.Require(std::isfinite(duration_s) && duration_s > 0, "--duration must be > 0");
+  p.Require(std::isfinite(frame_interval_s) && frame_interval_s > 0, "--frame-interval must be > 0");
+  p.Require(duration_s / frame_interval_s <= 10'000'000, "--duration / --frame-interval: at most 10 million frames");
+  p.Require(desks >= 1 && desks <= 64, "--desks must be in 1..64");
+  p.Require(people >= 0 && people <= 64, "--people must be in 0..64");
   p.Require(position_noise >= 0 && nudge_interval_s > 0, "noise >= 0 and nudge interval > 0");
   p.Require(miss_probability >= 0 && miss_probability < 1, "miss probability in [0, 1)");
   p.ThrowIfAny();

@@ -10,7 +10,8 @@ namespace vitrine::twin {
 
 void OfficeWorldOptions::Check() const {
   ProblemList p("office world options");
-  p.Require(desks >= 1 && desks <= 64 && people >= 0 && people <= 64, "desks in 1..64, people in 0..64");
+  p.Require(desks >= 1 && desks <= 64, "--desks must be in 1..64");
+  p.Require(people >= 0 && people <= 64, "--people must be in 0..64");
   p.Require(nudge_interval_s > 0, "nudge interval must be > 0");
   p.Require(walking_speed > 0 && walking_speed < 10, "walking speed in (0, 10) m/s");
   p.ThrowIfAny();

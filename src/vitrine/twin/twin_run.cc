@@ -24,13 +24,15 @@ namespace vitrine::twin {
 void TwinRunOptions::Check() const {
   ProblemList problems("twin run options");
   problems.Require(!source.empty(), "a source is needed (synth, camera[:N], a video, or images)");
-  problems.Require(detector == "auto" || detector == "model" || detector == "truth", "detector must be auto, model or truth");
-  problems.Require(conf >= 0 && conf <= 1, "conf must be in [0, 1]");
-  problems.Require(input_size >= 0, "input_size must be >= 0");
-  problems.Require(annotate_every >= 0, "annotate_every must be >= 0");
-  problems.Require(video.stride >= 1 && video.max_frames >= 0 && video.fps >= 0, "video stride >= 1, max_frames >= 0, fps >= 0");
+  problems.Require(detector == "auto" || detector == "model" || detector == "truth", "--detector must be auto, model or truth");
+  problems.Require(conf >= 0 && conf <= 1, fmt::format("--conf must be in [0, 1], got {}", conf));
+  problems.Require(input_size >= 0, fmt::format("--input-size must be >= 0, got {}", input_size));
+  problems.Require(annotate_every >= 0, fmt::format("--annotate-every must be >= 0, got {}", annotate_every));
+  problems.Require(video.stride >= 1, fmt::format("--stride must be >= 1, got {}", video.stride));
+  problems.Require(video.max_frames >= 0, fmt::format("--max-frames must be >= 0, got {}", video.max_frames));
+  problems.Require(std::isfinite(video.fps) && video.fps >= 0, fmt::format("--fps must be >= 0, got {}", video.fps));
   if (periods) {
-    for (const double p : *periods) problems.Require(p > 0, "periods must be > 0");
+    for (const double p : *periods) problems.Require(std::isfinite(p) && p > 0, fmt::format("--periods must be > 0, got {}", p));
   }
   problems.ThrowIfAny();
 }

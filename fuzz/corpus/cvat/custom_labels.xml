@@ -1,0 +1,1 @@
+<annotations><version>1.0</version><image id="5" name="x.png" width="10" height="10"><box label="thing" xtl="0" ytl="0" xbr="1" ybr="1"/></image></annotations>

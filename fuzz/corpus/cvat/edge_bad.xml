@@ -1,0 +1,1 @@
+<annotations><image id="1e300" name="a" width="99999999999" height="0"><box label="a" xtl="5" ytl="5" xbr="1" ybr="1"/></image></annotations>

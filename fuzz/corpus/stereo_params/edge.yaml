@@ -1,0 +1,4 @@
+disp_min: -5
+disp_max: 1e300
+foo: [1, 2]
+preset: nope

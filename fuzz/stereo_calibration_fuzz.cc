@@ -1,0 +1,6 @@
+// Stereo calibration YAML/XML/JSON (core/stereo_calibration): what `rectify`, `stereo` and
+// `reconstruct` read.
+#include "fuzz_util.h"
+#include "vitrine/core/stereo_calibration.h"
+
+VITRINE_FUZZ_TARGET([](const std::string& text) { vitrine::ParseStereoCalibration(text, "fuzz.yaml"); })
