@@ -321,6 +321,7 @@ void RegisterCloudCommands(CLI::App& app) {
                      fmt::format("--texture-scale must be in (0, 16], got {}", a.atlas.texel_scale));
       }
       checks.ThrowIfAny();
+      if (!a.intrinsics.empty()) ParseIntrinsics(a.intrinsics, {});  // bad numbers refused before any input is read
       // The input the cloud comes from, for messages about it.
       const std::string source = a.disparity.empty() ? a.depth_dir : a.disparity;
       cloud::PointCloud result;

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
+#include <cmath>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -46,6 +47,7 @@ inline std::vector<double> ParseNumbers(const std::string& text, const std::stri
       used = 0;
     }
     if (used != item.size()) throw OptionsError(fmt::format("{}: '{}' is not a number", option, item));
+    if (!std::isfinite(v.back())) throw OptionsError(fmt::format("{}: '{}' is not a finite number", option, item));
   }
   if (v.size() != count) throw OptionsError(fmt::format("{} needs {}", option, form));
   return v;

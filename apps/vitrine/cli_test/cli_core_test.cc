@@ -50,6 +50,12 @@ TEST(CliExit, OptionValidationFailuresExitThreeNamingTheFlag) {
   ExpectRefusal(RunVitrine({"stereo", l, r, "-o", o, "--max-disp", "abc"}), 3, {"--max-disp"});
   ExpectRefusal(RunVitrine({"stereo", l, r, "-o", o, "--no-such-flag"}), 3, {"--no-such-flag"});
   EXPECT_FALSE(fs::exists(dir / "d.pfm"));
+  fs::create_directories(dir / "depth");
+  for (const std::string bad : {"nan,500,320,240", "1,2", "500,inf,320,240", "500,500,320,abc"}) {
+    ExpectRefusal(RunVitrine({"reconstruct", "--depth", (dir / "depth").string(), "--intrinsics", bad, "-o",
+                              (dir / "c.ply").string()}),
+                  3, {"--intrinsics"});
+  }
 }
 
 // A command with several outputs that fails on a later one leaves the earlier ones as they were.
