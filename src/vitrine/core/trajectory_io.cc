@@ -40,17 +40,21 @@ std::vector<double> ParseNumbers(const std::string& line, std::size_t expected, 
 
 }  // namespace
 
-Trajectory ReadTumTrajectory(const fs::path& path) { return ParseTumTrajectory(ReadFile(path), path.string()); }
+Trajectory ReadTumTrajectory(const fs::path& path, bool allow_repeated_timestamps) {
+  return ParseTumTrajectory(ReadFile(path), path.string(), allow_repeated_timestamps);
+}
 
-Trajectory ParseTumTrajectory(const std::string& text, const std::string& name) {
+Trajectory ParseTumTrajectory(const std::string& text, const std::string& name, bool allow_repeated_timestamps) {
   Trajectory t;
   int previous_line = 0;
   ForEachDataLine(text, [&](const std::string& line, int number) {
     const auto v = ParseNumbers(line, 8, name, number);
-    if (!t.empty() && !(v[0] > t.back().timestamp)) {
-      throw InputError(name, fmt::format("line {}: timestamp {:.6f} is not after the previous one ({:.6f} on line {}); "
-                                         "poses must be sorted by time, without repeats",
-                                         number, v[0], t.back().timestamp, previous_line));
+    if (!t.empty() && !(v[0] > t.back().timestamp || (allow_repeated_timestamps && v[0] == t.back().timestamp))) {
+      throw InputError(name, fmt::format("line {}: timestamp {:.6f} is {} the previous one ({:.6f} on line {}); "
+                                         "poses must be sorted by time{}",
+                                         number, v[0], allow_repeated_timestamps ? "before" : "not after",
+                                         t.back().timestamp, previous_line,
+                                         allow_repeated_timestamps ? "" : ", without repeats"));
     }
     previous_line = number;
     Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);

@@ -17,10 +17,12 @@ struct StampedPose {
 using Trajectory = std::vector<StampedPose>;
 
 // Throws InputError naming the file and line for malformed lines, timestamps that do not
-// increase, and for a file without poses; '#' lines are comments.
-Trajectory ReadTumTrajectory(const fs::path& path);
+// increase, and for a file without poses; '#' lines are comments. With
+// `allow_repeated_timestamps` a timestamp may equal the previous one (real ground-truth files
+// have such repeats, and evo reads them); decreasing timestamps are refused either way.
+Trajectory ReadTumTrajectory(const fs::path& path, bool allow_repeated_timestamps = false);
 // The same, from the file's text (`name` is used in error messages).
-Trajectory ParseTumTrajectory(const std::string& text, const std::string& name);
+Trajectory ParseTumTrajectory(const std::string& text, const std::string& name, bool allow_repeated_timestamps = false);
 
 // Pose at time t (trajectory sorted by time): linear/slerp interpolation between the
 // neighbouring samples unless both are more than `max_gap` away (a hole in the

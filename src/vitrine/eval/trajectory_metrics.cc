@@ -233,9 +233,9 @@ TrajectoryEvalResult EvaluateTrajectory(const Trajectory& gt, const Trajectory& 
   r.association = AssociateTrajectories(gt_stamps, est_stamps, options.max_dt, options.offset);
   const std::size_t n = r.association.size();
   if (n == 0) {
-    throw InputError(est_name, fmt::format("no pose has a pose of {} within --max-dt {} s (--offset {} s): the "
+    throw InputError(est_name, fmt::format("no pose lies within --max-dt {} s of a pose of {} (--offset {} s): the "
                                            "estimate spans {:.6f} .. {:.6f} s, the ground truth {:.6f} .. {:.6f} s",
-                                           gt_name, options.max_dt, options.offset, est_stamps.front(),
+                                           options.max_dt, gt_name, options.offset, est_stamps.front(),
                                            est_stamps.back(), gt_stamps.front(), gt_stamps.back()));
   }
 
@@ -390,9 +390,9 @@ Trajectory ParseEurocTrajectory(const std::string& text, const std::string& name
                                          number, v.size()));
     }
     const double stamp = v[0] / 1e9;  // as evo: the nanosecond count as a double, divided by 1e9
-    if (!t.empty() && !(stamp > t.back().timestamp)) {
-      throw InputError(name, fmt::format("line {}: timestamp is not after the previous one (line {}); poses must be "
-                                         "sorted by time, without repeats",
+    if (!t.empty() && stamp < t.back().timestamp) {
+      throw InputError(name, fmt::format("line {}: timestamp is before the previous one (line {}); poses must be "
+                                         "sorted by time",
                                          number, previous_line));
     }
     previous_line = number;
@@ -426,8 +426,8 @@ std::vector<double> ReadTimestamps(const fs::path& path) {
       throw InputError(path.string(), fmt::format("line {}: expected one timestamp, found '{}'", number, Trim(line)));
     }
     if (!std::isfinite(x)) throw InputError(path.string(), fmt::format("line {}: non-finite timestamp", number));
-    if (!stamps.empty() && !(x > stamps.back())) {
-      throw InputError(path.string(), fmt::format("line {}: timestamp {} is not after the previous one", number, x));
+    if (!stamps.empty() && x < stamps.back()) {
+      throw InputError(path.string(), fmt::format("line {}: timestamp {} is before the previous one", number, x));
     }
     stamps.push_back(x);
   }
@@ -440,7 +440,7 @@ LoadedTrajectory LoadTrajectory(const fs::path& path, const fs::path& times) {
   LoadedTrajectory out;
   out.format = DetectFormat(text, path);
   switch (out.format) {
-    case TrajectoryFormat::kTum: out.poses = ParseTumTrajectory(text, path.string()); break;
+    case TrajectoryFormat::kTum: out.poses = ParseTumTrajectory(text, path.string(), /*allow_repeated_timestamps=*/true); break;
     case TrajectoryFormat::kEuroc: out.poses = ParseEurocTrajectory(text, path.string()); break;
     case TrajectoryFormat::kKitti:
       out.poses = ParseKittiTrajectory(text, path.string());

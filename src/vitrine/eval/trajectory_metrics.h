@@ -116,11 +116,11 @@ TrajectoryFormat DetectTrajectoryFormat(const fs::path& path);
 
 // EuRoC state ground truth (state_groundtruth_estimate0/data.csv): comma-separated, at least
 // 8 values a line, timestamp in nanoseconds (converted to seconds), quaternion w first.
-// Throws InputError naming the file and line for malformed lines, non-finite values, timestamps
-// that do not increase and non-unit quaternions.
+// Throws InputError naming the file and line for malformed lines, non-finite values, decreasing
+// timestamps (repeats are kept, as evo keeps them) and non-unit quaternions.
 Trajectory ParseEurocTrajectory(const std::string& text, const std::string& name);
 
-// One timestamp [s] per line (KITTI's times.txt), increasing; InputError naming the file otherwise.
+// One timestamp [s] per line (KITTI's times.txt), not decreasing; InputError naming the file otherwise.
 std::vector<double> ReadTimestamps(const fs::path& path);
 
 struct LoadedTrajectory {
@@ -128,7 +128,8 @@ struct LoadedTrajectory {
   TrajectoryFormat format = TrajectoryFormat::kTum;
   bool index_stamps = false;  // KITTI without times: timestamps are the line indices 0, 1, 2, ...
 };
-// Reads `path` in its detected format with the core readers; a KITTI file gets the timestamps
+// Reads `path` in its detected format with the core readers (TUM: repeated timestamps allowed, as
+// evo reads them; association then pairs the first of equal stamps); a KITTI file gets the timestamps
 // of `times` when that is not empty (InputError naming `times` when the counts differ).
 LoadedTrajectory LoadTrajectory(const fs::path& path, const fs::path& times = {});
 

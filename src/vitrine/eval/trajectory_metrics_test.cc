@@ -1,8 +1,10 @@
 #include "vitrine/eval/trajectory_metrics.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -234,7 +236,7 @@ TEST(Readers, EurocCsvTimestampsInSecondsQuaternionWFirst) {
   EXPECT_EQ(t[0].world_from_camera.translation(), Eigen::Vector3d(1, 2, 3));
   EXPECT_NEAR((t[0].world_from_camera.linear() * Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitY()).norm(), 0, 1e-12);
   for (const std::string bad : {"1, 2, 3\n", "1, nan, 2, 3, 1, 0, 0, 0\n", "1, x, 2, 3, 1, 0, 0, 0\n",
-                                "2,0,0,0,1,0,0,0\n1,0,0,0,1,0,0,0\n", "1,0,0,0,2,0,0,0\n", "# only a comment\n"}) {
+                                "2e9,0,0,0,1,0,0,0\n1e9,0,0,0,1,0,0,0\n", "1,0,0,0,2,0,0,0\n", "# only a comment\n"}) {
     try {
       ParseEurocTrajectory(bad, "data.csv");
       ADD_FAILURE() << "accepted: " << bad;
@@ -261,6 +263,16 @@ TEST(Readers, FormatDetectionAndKittiTimes) {
   const LoadedTrajectory kt = LoadTrajectory(dir / "kitti.txt", dir / "times.txt");
   EXPECT_FALSE(kt.index_stamps);
   EXPECT_EQ(kt.poses[1].timestamp, 0.6);
+  // Repeated timestamps (as in TUM fr2_desk's ground truth) are read, as evo reads them; the core
+  // reader's default still refuses them, and decreasing ones are refused either way.
+  std::ofstream(dir / "repeat.txt") << "1.0 0 0 0 0 0 0 1\n1.0 1 0 0 0 0 0 1\n2.0 2 0 0 0 0 0 1\n";
+  std::ofstream(dir / "back.txt") << "1.0 0 0 0 0 0 0 1\n0.5 1 0 0 0 0 0 1\n";
+  EXPECT_EQ(LoadTrajectory(dir / "repeat.txt").poses.size(), 3u);
+  EXPECT_THROW(ReadTumTrajectory(dir / "repeat.txt"), InputError);
+  EXPECT_THROW(LoadTrajectory(dir / "back.txt"), InputError);
+  // Association pairs the first of the repeated poses (numpy argmin).
+  const Association a = AssociateTrajectories({1.0, 1.0, 2.0}, {1.001}, 0.01, 0);
+  EXPECT_EQ(a.first, (std::vector<std::size_t>{0}));
   try {
     LoadTrajectory(dir / "kitti.txt", dir / "times3.txt");
     FAIL();
@@ -315,6 +327,12 @@ void ExpectStats(const ErrorStats& s, const EvoStats& e, const std::string& what
   EXPECT_NEAR(s.min, e.min, 1e-4);
   EXPECT_NEAR(s.max, e.max, 1e-4);
   EXPECT_NEAR(s.sse, e.sse, 1e-4 * e.sse);
+}
+
+template <typename T>
+std::size_t DistinctCount(std::vector<T> v) {
+  std::sort(v.begin(), v.end());
+  return static_cast<std::size_t>(std::unique(v.begin(), v.end()) - v.begin());
 }
 
 TrajectoryEvalResult Evo(const std::string& gt, const std::string& est, TrajectoryEvalOptions o) {
@@ -373,7 +391,10 @@ TEST(EvoReference, TumAndEurocAte) {
   }
   {
     const TrajectoryEvalResult r = Evo("fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt", Opts(TrajectoryAlignment::kSe3));
-    EXPECT_EQ(r.association.size(), 2223u);
+    // meta.json's 2223 pairs come from TUM's one-to-one association; evo pairs two ground-truth
+    // poses twice (2225 pairs, 2223 distinct ground-truth poses). The statistics agree to 1e-4.
+    EXPECT_EQ(r.association.size(), 2225u);
+    EXPECT_EQ(DistinctCount(r.association.first), 2223u);
     EXPECT_NEAR(r.ate.rmse, 0.0081, 1e-4);
     EXPECT_NEAR(r.ate.mean, 0.0075, 1e-4);
     EXPECT_NEAR(r.ate.median, 0.0074, 1e-4);
@@ -395,10 +416,13 @@ TEST(EvoReference, TumAndEurocAte) {
   }
   {
     const TrajectoryEvalResult se3 = Evo("V102_groundtruth.csv", "V102.txt", Opts(TrajectoryAlignment::kSe3));
-    EXPECT_EQ(se3.association.size(), 794u);
+    // V102.txt repeats 4 timestamps: evo keeps both poses of each (798 pairs), TUM's reader keeps
+    // the last one (meta.json's 794; each repeat is paired with the same ground-truth pose).
+    EXPECT_EQ(se3.association.size(), 798u);
+    EXPECT_EQ(DistinctCount(se3.association.first), 794u);
     EXPECT_NEAR(se3.ate.rmse, 0.0917, 1e-4);
     const TrajectoryEvalResult sim3 = Evo("V102_groundtruth.csv", "V102.txt", Opts(TrajectoryAlignment::kSim3));
-    EXPECT_EQ(sim3.association.size(), 794u);
+    EXPECT_EQ(sim3.association.size(), 798u);
     EXPECT_NEAR(sim3.ate.rmse, 0.0838, 1e-4);
     EXPECT_NEAR(sim3.alignment.scale, 0.9797, 1e-4);
   }
