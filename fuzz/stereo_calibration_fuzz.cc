@@ -1,4 +1,4 @@
-// Stereo calibration YAML/XML/JSON (core/stereo_calibration): what `rectify`, `stereo` and
+// Stereo calibration YAML/JSON (core/stereo_calibration, read with yaml-cpp; XML is refused): what `rectify`, `stereo` and
 // `reconstruct` read.
 #include "fuzz_util.h"
 #include "vitrine/core/stereo_calibration.h"

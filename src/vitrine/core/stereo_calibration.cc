@@ -2,11 +2,18 @@
 
 #include <fmt/format.h>
 
+#include <yaml-cpp/yaml.h>
+
+#include <array>
 #include <cmath>
+#include <limits>
 #include <opencv2/calib3d.hpp>
+#include <optional>
+#include <string_view>
 
 #include "vitrine/core/error.h"
 #include "vitrine/core/image_io.h"
+#include "vitrine/core/yaml_input.h"
 
 namespace vitrine {
 namespace {
@@ -135,71 +142,112 @@ StereoCalibration LoadStereoCalibration(const fs::path& path) {
 
 namespace {
 
+// One matrix field: a map with rows, cols, dt and data (OpenCV's `!!opencv-matrix` in YAML, a
+// "type_id": "opencv-matrix" object in JSON; the tag itself is not required, as with OpenCV).
+// An absent (or null) field is an empty matrix; rows or cols 0 read as an empty matrix too.
+cv::Mat ReadMatrix(const YAML::Node& root, const char* name, bool required, const std::string& source) {
+  const YAML::Node node = root[name];
+  if (!node.IsDefined() || node.IsNull()) {
+    if (required) throw InputError(source, fmt::format("missing field {}", name));
+    return {};
+  }
+  const std::string at = YamlLineSuffix(node);
+  if (!node.IsMap()) throw InputError(source, fmt::format("field {} is not a matrix (rows, cols, dt, data){}", name, at));
+  // Checked before anything is allocated. Calibration matrices are at most 4 x 4 (1 x 14 for distortion).
+  const auto rows = YamlInteger(node["rows"]), cols = YamlInteger(node["cols"]);
+  if (!rows || !cols || *rows < 0 || *cols < 0 || *rows > kMaxCalibrationMatrixSide ||
+      *cols > kMaxCalibrationMatrixSide) {
+    throw InputError(source, fmt::format("field {} is not a calibration matrix (rows and cols must be integers in 0..{}){}",
+                                         name, kMaxCalibrationMatrixSide, at));
+  }
+  // dt: OpenCV's element type, optionally prefixed by the channel count ("d", "f", "3d").
+  const YAML::Node dt_node = node["dt"];
+  const std::string dt = dt_node.IsDefined() && dt_node.IsScalar() ? dt_node.Scalar() : std::string();
+  size_t digits = 0;
+  while (digits < dt.size() && dt[digits] >= '0' && dt[digits] <= '9') ++digits;
+  static constexpr std::string_view kTypes = "ucwsifd";
+  if (dt.size() != digits + 1 || kTypes.find(dt.back()) == std::string_view::npos || digits > 2) {
+    throw InputError(source, fmt::format("field {}: dt must be one of u, c, w, s, i, f, d (the element type){}", name, at));
+  }
+  if (digits > 0 && std::stoi(dt.substr(0, digits)) != 1) {
+    throw InputError(source, fmt::format("{} must have one channel (dt {}){}", name, dt, at));
+  }
+  const int type = std::array{CV_8U, CV_8S, CV_16U, CV_16S, CV_32S, CV_32F, CV_64F}[kTypes.find(dt.back())];
+  const YAML::Node data = node["data"];
+  if (!data.IsDefined() || !data.IsSequence()) {
+    throw InputError(source, fmt::format("field {}: data must be a list of numbers{}", name, at));
+  }
+  const std::int64_t total = *rows * *cols;
+  if (static_cast<std::int64_t>(data.size()) != total) {
+    throw InputError(source, fmt::format("field {}: data has {} values, rows x cols is {} x {} = {}{}", name,
+                                         data.size(), *rows, *cols, total, at));
+  }
+  if (total == 0) {
+    if (required) throw InputError(source, fmt::format("field {} is not a matrix (it is empty){}", name, at));
+    return {};
+  }
+  cv::Mat values(static_cast<int>(*rows), static_cast<int>(*cols), CV_64F);
+  for (std::int64_t i = 0; i < total; ++i) {
+    const std::optional<double> v = YamlNumber(data[static_cast<size_t>(i)]);
+    if (!v) {
+      throw InputError(source, fmt::format("field {}: data value {} is not a number{}", name, i + 1,
+                                           YamlLineSuffix(data[static_cast<size_t>(i)])));
+    }
+    if (!std::isfinite(*v)) throw InputError(source, fmt::format("{} contains NaN or infinite values{}", name, at));
+    values.at<double>(static_cast<int>(i)) = *v;
+  }
+  // Stored as the file's element type (rounded and saturated as OpenCV's reader does), used as double.
+  cv::Mat typed, m;
+  values.convertTo(typed, type);
+  typed.convertTo(m, CV_64F);
+  if (!cv::checkRange(m)) throw InputError(source, fmt::format("{} contains NaN or infinite values{}", name, at));
+  return m;
+}
+
+int ReadInt(const YAML::Node& root, const char* name, const std::string& source) {
+  const std::optional<std::int64_t> v = YamlInteger(root[name]);
+  if (!v || *v < std::numeric_limits<int>::min() || *v > std::numeric_limits<int>::max()) {
+    throw InputError(source, fmt::format("missing or non-integer field {}{}", name, YamlLineSuffix(root[name])));
+  }
+  return static_cast<int>(*v);
+}
+
 StereoCalibration ReadCalibrationFields(const std::string& text, const std::string& source) {
   if (text.find_first_not_of(" \t\r\n") == std::string::npos) throw InputError(source, "empty file (not a calibration)");
-  cv::FileStorage fs;
-  bool opened = false;
-  try {
-    opened = fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY);
-  } catch (const cv::Exception& e) {
-    throw InputError(source, fmt::format("cannot parse calibration ({})", e.what()));
-  } catch (const std::exception& e) {  // OpenCV's YAML parser lets e.g. std::length_error through
-    throw InputError(source, fmt::format("cannot parse calibration ({})", e.what()));
+  const size_t first = text.find_first_not_of(" \t\r\n\xEF\xBB\xBF");
+  if (first != std::string::npos && text.compare(first, 1, "<") == 0) {
+    // OpenCV's XML reader crashes on malformed files (it is not given untrusted text any more).
+    throw InputError(source, "XML calibration files are not read; save the calibration as OpenCV YAML "
+                             "(cv::FileStorage(\"calib.yaml\", cv::FileStorage::WRITE)) or JSON");
   }
-  if (!opened) throw InputError(source, "not an OpenCV FileStorage (YAML/XML) file");
-  if (!fs.root().isMap()) {
+  const YAML::Node root = ParseUntrustedYaml(text, source);
+  if (!root.IsMap()) {
     throw InputError(source, "the top level must be a map of fields (image_width, image_height, K1, D1, ...)");
   }
   StereoCalibration c;
-  auto read_mat = [&](const char* name, bool required) {
-    cv::FileNode node = fs[name];
-    cv::Mat m;
-    if (node.empty() || node.isNone()) {
-      if (required) throw InputError(source, fmt::format("missing field {}", name));
-      return m;
-    }
-    // The declared shape is allocated before the data is read: a huge rows/cols would be a
-    // multi-gigabyte allocation. Calibration matrices are at most 4 x 4 (1 x 14 for distortion).
-    if (node.isMap()) {
-      const cv::FileNode rows = node["rows"], cols = node["cols"];
-      if (!rows.isInt() || !cols.isInt() || static_cast<int>(rows) < 0 || static_cast<int>(cols) < 0 ||
-          static_cast<int>(rows) > kMaxCalibrationMatrixSide || static_cast<int>(cols) > kMaxCalibrationMatrixSide) {
-        throw InputError(source, fmt::format("field {} is not a calibration matrix (rows and cols must be integers "
-                                             "in 0..{})", name, kMaxCalibrationMatrixSide));
-      }
-    }
-    try {
-      node >> m;
-    } catch (const cv::Exception& e) {
-      throw InputError(source, fmt::format("field {} is not a matrix ({})", name, e.what()));
-    }
-    if (m.empty() && required) throw InputError(source, fmt::format("field {} is not a matrix", name));
-    if (!m.empty()) m.convertTo(m, CV_64F);
-    return m;
-  };
-  auto read_int = [&](const char* name) {
-    cv::FileNode node = fs[name];
-    if (node.empty() || !node.isInt()) throw InputError(source, fmt::format("missing or non-integer field {}", name));
-    return static_cast<int>(node);
-  };
-  const int width = read_int("image_width");  // sequenced: the first missing field is the one reported
-  const int height = read_int("image_height");
+  const int width = ReadInt(root, "image_width", source);  // sequenced: the first missing field is the one reported
+  const int height = ReadInt(root, "image_height", source);
   c.image_size = cv::Size(width, height);
-  c.K1 = read_mat("K1", true);
-  c.D1 = read_mat("D1", true);
-  c.K2 = read_mat("K2", true);
-  c.D2 = read_mat("D2", true);
-  c.R = read_mat("R", true);
-  c.T = read_mat("T", true);
+  c.K1 = ReadMatrix(root, "K1", true, source);
+  c.D1 = ReadMatrix(root, "D1", true, source);
+  c.K2 = ReadMatrix(root, "K2", true, source);
+  c.D2 = ReadMatrix(root, "D2", true, source);
+  c.R = ReadMatrix(root, "R", true, source);
+  c.T = ReadMatrix(root, "T", true, source);
   if (c.T.rows == 1 && c.T.cols == 3) c.T = c.T.t();
-  c.E = read_mat("E", false);
-  c.F = read_mat("F", false);
-  c.R1 = read_mat("R1", false);
-  c.R2 = read_mat("R2", false);
-  c.P1 = read_mat("P1", false);
-  c.P2 = read_mat("P2", false);
-  c.Q = read_mat("Q", false);
-  if (!fs["rms_px"].empty()) c.rms_px = static_cast<double>(fs["rms_px"]);
+  c.E = ReadMatrix(root, "E", false, source);
+  c.F = ReadMatrix(root, "F", false, source);
+  c.R1 = ReadMatrix(root, "R1", false, source);
+  c.R2 = ReadMatrix(root, "R2", false, source);
+  c.P1 = ReadMatrix(root, "P1", false, source);
+  c.P2 = ReadMatrix(root, "P2", false, source);
+  c.Q = ReadMatrix(root, "Q", false, source);
+  const YAML::Node rms = root["rms_px"];
+  if (rms.IsDefined() && !rms.IsNull()) {
+    const std::optional<double> v = YamlNumber(rms);
+    if (!v) throw InputError(source, fmt::format("rms_px must be a number{}", YamlLineSuffix(rms)));
+    c.rms_px = *v;
+  }
   return c;
 }
 
@@ -209,7 +257,10 @@ StereoCalibration ParseStereoCalibration(const std::string& text, const std::str
   StereoCalibration c;
   try {
     c = ReadCalibrationFields(text, source);
-  } catch (const cv::Exception& e) {  // e.g. a top level that is a list, not a map of fields
+  } catch (const YAML::Exception& e) {  // not expected (every node is checked before use), but the file's fault
+    throw InputError(source, fmt::format("not a stereo calibration file ({}){}", e.msg,
+                                         e.mark.is_null() ? "" : fmt::format(" (line {})", e.mark.line + 1)));
+  } catch (const cv::Exception& e) {
     throw InputError(source, fmt::format("not a stereo calibration file (OpenCV: {})", e.err));
   }
   c.Check(source);

@@ -38,7 +38,8 @@ struct StereoCalibration {
 void SaveStereoCalibration(const fs::path& path, const StereoCalibration& calib);
 // Throws InputError naming the file and the field for missing/invalid content.
 StereoCalibration LoadStereoCalibration(const fs::path& path);
-// The same, from the file's text (YAML, XML or JSON FileStorage); `name` is used in error messages.
+// The same, from the file's text: OpenCV FileStorage YAML (or JSON), read with yaml-cpp; XML
+// FileStorage files are refused (OpenCV's parser is not given untrusted text). `name` is used in messages.
 StereoCalibration ParseStereoCalibration(const std::string& text, const std::string& name);
 
 }  // namespace vitrine

@@ -2,11 +2,14 @@
 
 #include <fmt/format.h>
 
-#include <opencv2/core.hpp>
+#include <yaml-cpp/yaml.h>
+
+#include <optional>
 #include <set>
 
 #include "vitrine/core/error.h"
 #include "vitrine/core/file_util.h"
+#include "vitrine/core/yaml_input.h"
 
 namespace vitrine::detect {
 
@@ -104,52 +107,45 @@ ClassConfig LoadClassConfig(const std::filesystem::path& path) {
 }
 
 namespace {
-ClassConfig ReadClassConfig(const cv::FileStorage& fs, const std::string& name);
+ClassConfig ReadClassConfig(const YAML::Node& root, const std::string& name);
 }  // namespace
 
 ClassConfig ParseClassConfig(std::string text, const std::string& name, bool json) {
-  cv::FileStorage fs;
+  (void)json;  // JSON is YAML flow style: yaml-cpp reads both
+  const YAML::Node root = ParseUntrustedYaml(text, name);
+  if (!root.IsMap()) throw InputError(name, "the top level must be a map with a \"classes\" list");
   try {
-    // FileStorage wants the YAML header; add it when the file has none.
-    if (!json && text.rfind("%YAML", 0) != 0) text = "%YAML:1.0\n---\n" + text;
-    fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY |
-                      (json ? cv::FileStorage::FORMAT_JSON : cv::FileStorage::FORMAT_YAML));
-  } catch (const cv::Exception& e) {
-    throw InputError(name, fmt::format("cannot parse: {}", e.err));
-  } catch (const std::exception& e) {  // OpenCV's YAML parser lets e.g. std::length_error through
-    throw InputError(name, fmt::format("cannot parse: {}", e.what()));
-  }
-  if (!fs.isOpened()) throw InputError(name, "cannot parse");
-  if (!fs.root().isMap()) throw InputError(name, "the top level must be a map with a \"classes\" list");
-  try {
-    return ReadClassConfig(fs, name);
-  } catch (const cv::Exception& e) {  // e.g. a top level that is a list, not a map
-    throw InputError(name, fmt::format("not a class configuration ({})", e.err));
+    return ReadClassConfig(root, name);
+  } catch (const YAML::Exception& e) {  // not expected (nodes are checked before use), but the file's fault
+    throw InputError(name, fmt::format("not a class configuration ({})", e.msg));
   }
 }
 
 namespace {
 
-ClassConfig ReadClassConfig(const cv::FileStorage& fs, const std::string& name) {
+// A key that is present with a value (OpenCV's FileStorage read `key:` with no value as absent).
+bool Present(const YAML::Node& n) { return n.IsDefined() && !n.IsNull(); }
+
+ClassConfig ReadClassConfig(const YAML::Node& root, const std::string& name) {
   ClassConfig cfg;
-  cv::FileNode list = fs["classes"];
-  if (!list.isSeq()) throw InputError(name, "\"classes\" must be a list");
+  const YAML::Node list = root["classes"];
+  if (!list.IsDefined() || !list.IsSequence()) throw InputError(name, "\"classes\" must be a list" + YamlLineSuffix(list));
   int i = 0;
   for (auto it = list.begin(); it != list.end(); ++it, ++i) {
-    cv::FileNode n = *it;
-    const std::string where = fmt::format("{}: classes[{}]", name, i);
-    if (!n.isMap()) throw InputError(where, "must be a mapping with name/id, label, mobility");
+    const YAML::Node n = *it;
+    const std::string where = fmt::format("{}: classes[{}]{}", name, i, YamlLineSuffix(n));
+    if (!n.IsMap()) throw InputError(where, "must be a mapping with name/id, label, mobility");
     InterestClass c;
     const eval::CocoCategory* coco = nullptr;
-    if (!n["id"].empty()) {
-      if (!n["id"].isInt()) throw InputError(where, "id must be an integer");
-      int id = static_cast<int>(n["id"]);
+    if (Present(n["id"])) {
+      const std::optional<std::int64_t> id = YamlIsPlainNumber(n["id"]) ? YamlInteger(n["id"]) : std::nullopt;
+      if (!id) throw InputError(where, "id must be an integer");
       for (const auto& k : eval::Coco80Categories())
-        if (k.id == id) coco = &k;
-      if (!coco) throw InputError(where, fmt::format("{} is not a COCO category id", id));
-    } else if (!n["name"].empty()) {
-      if (!n["name"].isString()) throw InputError(where, "name must be a string");
-      std::string cname = static_cast<std::string>(n["name"]);
+        if (k.id == *id) coco = &k;
+      if (!coco) throw InputError(where, fmt::format("{} is not a COCO category id", *id));
+    } else if (Present(n["name"])) {
+      if (!YamlIsString(n["name"])) throw InputError(where, "name must be a string");
+      const std::string cname = n["name"].Scalar();
       coco = FindCocoCategory(cname);
       if (!coco) throw InputError(where, fmt::format("\"{}\" is not a COCO class name", cname));
     } else {
@@ -157,20 +153,22 @@ ClassConfig ReadClassConfig(const cv::FileStorage& fs, const std::string& name) 
     }
     c.category_id = coco->id;
     c.name = coco->name;
-    c.label = n["label"].isString() ? static_cast<std::string>(n["label"]) : c.name;
-    if (n["mobility"].empty()) throw InputError(where, "has no mobility");
-    if (!n["mobility"].isString()) throw InputError(where, "mobility must be a string");
-    c.mobility = ParseMobility(static_cast<std::string>(n["mobility"]), where);
+    c.label = YamlIsString(n["label"]) ? n["label"].Scalar() : c.name;
+    if (!Present(n["mobility"])) throw InputError(where, "has no mobility");
+    if (!YamlIsString(n["mobility"])) throw InputError(where, "mobility must be a string");
+    c.mobility = ParseMobility(n["mobility"].Scalar(), where);
     cfg.classes.push_back(c);
   }
-  cv::FileNode periods = fs["update_period_s"];
-  if (!periods.empty()) {
-    if (!periods.isMap()) throw InputError(name, "update_period_s must be a mapping");
+  const YAML::Node periods = root["update_period_s"];
+  if (Present(periods)) {
+    if (!periods.IsMap()) throw InputError(name, "update_period_s must be a mapping" + YamlLineSuffix(periods));
     auto read = [&](const char* key, double& v) {
-      cv::FileNode p = periods[key];
-      if (p.empty()) return;
-      if (!p.isReal() && !p.isInt()) throw InputError(name, fmt::format("update_period_s.{} must be a number", key));
-      v = static_cast<double>(p);
+      const YAML::Node p = periods[key];
+      if (!Present(p)) return;
+      if (!YamlIsPlainNumber(p)) {
+        throw InputError(name, fmt::format("update_period_s.{} must be a number{}", key, YamlLineSuffix(p)));
+      }
+      v = *YamlNumber(p);
     };
     read("movable", cfg.movable_period_s);
     read("partially_movable", cfg.partially_movable_period_s);

@@ -47,7 +47,8 @@ struct ClassConfig {
 ClassConfig DefaultClassConfig();
 // .yaml/.yml/.json; throws InputError naming the file and the problem.
 ClassConfig LoadClassConfig(const std::filesystem::path& path);
-// The same, from the file's text: JSON when `json`, else YAML (`name` is used in error messages).
+// The same, from the file's text: JSON when `json`, else YAML (`name` is used in error messages). Both
+// are read by yaml-cpp (JSON is YAML flow style), never by OpenCV's FileStorage.
 ClassConfig ParseClassConfig(std::string text, const std::string& name, bool json);
 void SaveClassConfig(const std::filesystem::path& path, const ClassConfig& config);
 

@@ -99,5 +99,51 @@ TEST(Classes, MalformedConfigsNameFileAndProblem) {
   EXPECT_THROW(LoadClassConfig(tmp / "missing.yaml"), InputError);
 }
 
+// Read with yaml-cpp: OpenCV's "%YAML:1.0" header is accepted, and the class list may be a block list.
+TEST(Classes, OpenCvHeaderAndBlockList) {
+  const ClassConfig r = ParseClassConfig(
+      "%YAML:1.0\n---\nclasses:\n  - name: chair\n    mobility: movable\n  - id: 72\n    label: seat\n"
+      "    mobility: immovable\nupdate_period_s:\n  immovable: 3600\n",
+      "c.yaml", false);
+  ASSERT_EQ(r.classes.size(), 2u);
+  EXPECT_EQ(r.classes[0].category_id, 62);
+  EXPECT_EQ(r.classes[1].label, "seat");
+  EXPECT_EQ(r.classes[1].mobility, Mobility::kImmovable);
+  EXPECT_EQ(r.immovable_period_s, 3600);
+  // Numbers are not names or mobilities; a numeric label falls back to the class name (as with FileStorage).
+  EXPECT_THROW(ParseClassConfig("classes: [ { name: 5, mobility: movable } ]\n", "c.yaml", false), InputError);
+  EXPECT_THROW(ParseClassConfig("classes: [ { id: \"1\", mobility: movable } ]\n", "c.yaml", false), InputError);
+  EXPECT_EQ(ParseClassConfig("classes: [ { id: 1, label: 7, mobility: movable } ]\n", "c.yaml", false).classes[0].label,
+            "person");
+}
+
+// Found by fuzz/classes_fuzz (/work/notes/fuzz_findings/classes_opencv_yaml_hang.yaml): OpenCV 4.6's
+// FileStorage YAML parser never returned on this text. Deep nesting is refused before yaml-cpp's
+// recursive parser sees it.
+TEST(Classes, TextThatHungOpenCvAndDeepNestingAreInputErrors) {
+  const std::string hang =
+      "# Vitrine classes of interest \bCOCO names or ids) and how often the twin refreshes them.\n"
+      "# mo: refrigerator, mobility: immovable }, label: desk, mobility: immovable }\n"
+      "  - { name: refrigerator, label: refrigerator, mobility: immovable }\n"
+      "&  - { name: couch, label name: dining table, label: desk, mobility: immovab]e }\n"
+      "  - { name: refrigeratoR, label/movable: 86400 }\n";
+  ASSERT_EQ(hang.size(), 366u);
+  for (const bool json : {false, true}) {
+    try {
+      ParseClassConfig(hang, "hang.yaml", json);
+      ADD_FAILURE() << "accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.input(), "hang.yaml");
+    }
+  }
+  try {
+    ParseClassConfig("classes: " + std::string(5000, '[') + "\n", "deep.yaml", false);
+    ADD_FAILURE() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.input(), "deep.yaml");
+    EXPECT_NE(std::string(e.what()).find("nesting deeper than 64"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace vitrine::detect

@@ -12,9 +12,11 @@
 #include <spdlog/spdlog.h>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
+#include <yaml-cpp/yaml.h>
 
 #include "vitrine/core/error.h"
 #include "vitrine/core/parallel.h"
+#include "vitrine/core/yaml_input.h"
 #include "vitrine/stereo/descriptor.h"
 #include "vitrine/stereo/disparity_filters.h"
 
@@ -262,21 +264,25 @@ void SetParamAssignment(SElasOptions& options, std::string_view assignment) {
 
 namespace {
 
-void ApplyParamsYaml(const cv::FileNode& root, const std::string& name, SElasOptions& options) {
-  if (!root["preset"].empty()) {
-    if (!root["preset"].isString()) throw InputError(name, "preset must be a name (robotics, dense, middlebury)");
+void ApplyParamsYaml(const YAML::Node& root, const std::string& name, SElasOptions& options) {
+  const YAML::Node preset = root["preset"];
+  if (preset.IsDefined() && !preset.IsNull()) {
+    if (!YamlIsString(preset)) throw InputError(name, "preset must be a name (robotics, dense, middlebury)" + YamlLineSuffix(preset));
     const int threads = options.threads;
-    options = SElasPreset(static_cast<std::string>(root["preset"]));
+    options = SElasPreset(preset.Scalar());
     options.threads = threads;
   }
-  for (const auto& node : root) {
-    const std::string key = node.name();
+  for (const auto& kv : root) {
+    if (!kv.first.IsScalar()) throw InputError(name, "parameter names must be plain names" + YamlLineSuffix(kv.first));
+    const std::string key = kv.first.Scalar();
     if (key == "preset") continue;
+    const YAML::Node& node = kv.second;
+    // The value as text, numbers written as OpenCV's FileStorage read them (128.0 is the integer 128).
     std::string value;
-    if (node.isString()) value = static_cast<std::string>(node);
-    else if (node.isInt()) value = std::to_string(static_cast<int>(node));
-    else if (node.isReal()) value = fmt::format("{}", static_cast<double>(node));
-    else throw InputError(name, fmt::format("parameter {} must be a scalar", key));
+    if (YamlIsString(node)) value = node.Scalar();
+    else if (const auto i = YamlInteger(node); i && YamlIsPlainNumber(node)) value = std::to_string(*i);
+    else if (YamlIsPlainNumber(node)) value = fmt::format("{}", *YamlNumber(node));
+    else throw InputError(name, fmt::format("parameter {} must be a scalar{}", key, YamlLineSuffix(node)));
     try {
       SetParam(options, key, value);
     } catch (const OptionsError& e) {
@@ -290,23 +296,12 @@ void ApplyParamsYaml(const cv::FileNode& root, const std::string& name, SElasOpt
 void LoadParamsYaml(const fs::path& path, SElasOptions& options) { ParseParamsYaml(ReadFile(path), path.string(), options); }
 
 void ParseParamsYaml(const std::string& text, const std::string& name, SElasOptions& options) {
-  cv::FileStorage fsr;
-  try {
-    std::string content = text;
-    if (content.rfind("%YAML", 0) != 0) content = "%YAML:1.0\n---\n" + content;
-    fsr.open(content, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
-  } catch (const cv::Exception& e) {
-    throw InputError(name, fmt::format("not a valid YAML parameter file: {}", e.err));
-  } catch (const std::exception& e) {  // OpenCV's YAML parser lets e.g. std::length_error through
-    throw InputError(name, fmt::format("not a valid YAML parameter file: {}", e.what()));
-  }
-  if (!fsr.isOpened()) throw InputError(name, "not a valid YAML parameter file");
-  const cv::FileNode root = fsr.root();
-  if (!root.isMap()) throw InputError(name, "expected a map of name: value");
+  const YAML::Node root = ParseUntrustedYaml(text, name);
+  if (!root.IsMap()) throw InputError(name, "expected a map of name: value");
   try {
     ApplyParamsYaml(root, name, options);
-  } catch (const cv::Exception& e) {
-    throw InputError(name, fmt::format("not a valid YAML parameter file: {}", e.err));
+  } catch (const YAML::Exception& e) {  // not expected (nodes are checked before use), but the file's fault
+    throw InputError(name, fmt::format("not a valid YAML parameter file: {}", e.msg));
   } catch (const OptionsError& e) {  // an unknown preset or a bad value: the file's fault
     throw InputError(name, e.what());
   }

@@ -244,6 +244,35 @@ TEST(SElasParams, YamlFile) {
   }
 }
 
+// Read with yaml-cpp: OpenCV's "%YAML:1.0" header, numbers as FileStorage typed them (128.0 is an
+// integer parameter's 128), quoted values as text.
+TEST(SElasParams, YamlHeaderAndNumbers) {
+  SElasOptions o = SElasPreset("dense");
+  ParseParamsYaml("%YAML:1.0\n---\ndisp_max: 128.0\nbeta: \"0.04\"\nspeckle_size: +50\nmsrcr: false\n", "p.yaml", o);
+  EXPECT_EQ(o.disp_max, 128);
+  EXPECT_DOUBLE_EQ(o.dense.beta, 0.04);
+  EXPECT_EQ(o.speckle_size, 50);
+  EXPECT_FALSE(o.msrcr);
+  EXPECT_THROW(ParseParamsYaml("beta:\n", "p.yaml", o), InputError);  // no value
+  EXPECT_THROW(ParseParamsYaml("? [a]\n: 1\n", "p.yaml", o), InputError);  // a list as a name
+}
+
+// Found by fuzz/stereo_params_fuzz (/work/notes/fuzz_findings/stereo_params_opencv_yaml_hang.yaml):
+// OpenCV 4.6's FileStorage YAML parser never returned on this text. Deep nesting is refused before
+// yaml-cpp's recursive parser sees it.
+TEST(SElasParams, TextThatHungOpenCvAndDeepNestingAreInputErrors) {
+  const std::string hang("...-5\ndisp_max: 1e300\nfoo:\0\0\0\0\0\0\0\0\0\n[51\n", 40);
+  SElasOptions o;
+  for (const std::string& text : {hang, "beta: " + std::string(100000, '{'), std::string(3000, '[') + "1"}) {
+    try {
+      ParseParamsYaml(text, "params.yaml", o);
+      ADD_FAILURE() << "accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(std::string(e.what()).rfind("params.yaml", 0), 0u) << e.what();
+    }
+  }
+}
+
 // Accuracy regression on real data: bad-2.0 (no estimate = bad) on the scene's mask.
 struct SceneScore {
   double bad2 = 0, density = 0;

@@ -70,7 +70,16 @@ Scale ParseScale(const std::string& text) {
   if (!std::regex_match(text, m, pattern)) {
     throw OptionsError(fmt::format("scale '{}' is not of the form MIN-MAX (e.g. 1-5)", text));
   }
-  Scale s{std::stoi(m[1]), std::stoi(m[2])};
+  // from_chars, not std::stoi: a bound beyond int ("1-888888888888885") is an OptionsError, not std::out_of_range.
+  auto bound = [&](const std::ssub_match& part) {
+    int v = 0;
+    const auto [end, ec] = std::from_chars(part.first.base(), part.second.base(), v);
+    if (ec != std::errc() || end != part.second.base()) {
+      throw OptionsError(fmt::format("scale '{}': {} is not a small integer", text, part.str()));
+    }
+    return v;
+  };
+  Scale s{bound(m[1]), bound(m[2])};
   if (s.max <= s.min) throw OptionsError(fmt::format("scale '{}': maximum must exceed minimum", text));
   if (s.Points() > 101) throw OptionsError(fmt::format("scale '{}': more than 101 points", text));
   return s;

@@ -110,6 +110,9 @@ TEST(Questionnaire, ParseScale) {
   EXPECT_THROW(ParseScale("5-5"), OptionsError);
   EXPECT_THROW(ParseScale("1-500"), OptionsError);
   EXPECT_THROW(ParseScale("a-b"), OptionsError);
+  // Found by fuzz/questionnaire_fuzz: std::stoi threw std::out_of_range (an internal error) on this.
+  EXPECT_THROW(ParseScale("1-888888888888885"), OptionsError);
+  EXPECT_THROW(ParseScale("-99999999999-3"), OptionsError);
 }
 
 }  // namespace
