@@ -76,6 +76,9 @@ RunResult RunVitrine(const std::vector<std::string>& args, double timeout_s, std
     setrlimit(RLIMIT_AS, &lim);
 #else
     (void)mem_mb;
+    // No leak check for the binary: OpenCV's videoio backends, probed for videos and cameras, leak from
+    // libraries they unload again, so LeakSanitizer cannot name them to suppress. ASan/UBSan still stop it.
+    setenv("ASAN_OPTIONS", "detect_leaks=0", 1);
 #endif
     setpgid(0, 0);
     execv(argv[0], argv.data());

@@ -513,6 +513,9 @@ TexturedMesh ParseGlbImpl(std::string_view data, const std::string& name, const 
         for (std::size_t i = 0; i < n; ++i) idx.push_back(static_cast<double>(i));
       }
       if (idx.size() % 3) throw InputError(name, "index count is not a multiple of 3");
+      for (double v : idx) {  // before the cast: a float accessor may hold any value
+        if (!(v >= 0 && v < 4294967296.0)) throw InputError(name, fmt::format("vertex index {} out of range", v));
+      }
       for (std::size_t i = 0; i < idx.size(); i += 3) {
         m.triangles.push_back({static_cast<std::uint32_t>(idx[i]), static_cast<std::uint32_t>(idx[i + 1]), static_cast<std::uint32_t>(idx[i + 2])});
       }

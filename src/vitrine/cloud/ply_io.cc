@@ -320,6 +320,9 @@ TriangleMesh ParsePlyImpl(std::string_view content, const std::string& name, Ply
     std::size_t min_bytes = 0;
     for (const auto& p : e.properties) min_bytes += p.is_list ? TypeSize(p.count_type) : TypeSize(p.type);
     if (*format == Format::kAscii) min_bytes = e.properties.size();  // at least one char per value
+    if (e.properties.empty() && e.count > 0) {  // items of no bytes: a huge count would only loop or allocate
+      throw InputError(name, fmt::format("element '{}' claims {} items but has no properties", e.name, e.count));
+    }
     if (min_bytes > 0 && e.count > reader.remaining() / min_bytes) {
       throw InputError(name, fmt::format("element '{}' claims {} items but the file is too short", e.name, e.count));
     }

@@ -99,18 +99,18 @@ TEST(StereoEvalRun, RunsMatchersAndPrecomputedFilesWithOutputs) {
 
   // ... and the same disparities read back as a precomputed method give the same numbers.
   const StereoEvalMethod files = ParsePrecomputedMethod("files=" + (tmp / "disp" / "{scene}_half_off.pfm").string());
-  r = RunStereoEvaluation({scene}, {files}, options);
-  EXPECT_DOUBLE_EQ(r.rows[0].metrics.Bad(1.0), m.Bad(1.0));
-  EXPECT_DOUBLE_EQ(r.rows[0].metrics.avg_err_px, m.avg_err_px);
-  EXPECT_TRUE(std::isnan(r.rows[0].time_ms));
-  ASSERT_EQ(r.means.size(), 1u);
-  EXPECT_EQ(r.means[0].scene, "mean");
+  const auto again = RunStereoEvaluation({scene}, {files}, options);  // (m refers into r: keep r alive)
+  EXPECT_DOUBLE_EQ(again.rows[0].metrics.Bad(1.0), m.Bad(1.0));
+  EXPECT_DOUBLE_EQ(again.rows[0].metrics.avg_err_px, m.avg_err_px);
+  EXPECT_TRUE(std::isnan(again.rows[0].time_ms));
+  ASSERT_EQ(again.means.size(), 1u);
+  EXPECT_EQ(again.means[0].scene, "mean");
 
-  const std::string csv = FormatStereoEvalCsv(r);
+  const std::string csv = FormatStereoEvalCsv(again);
   EXPECT_EQ(csv.rfind("scene,method,mask,", 0), 0u);
   EXPECT_NE(csv.find("\nplane,files,all,40,20,16,"), std::string::npos) << csv;
   EXPECT_NE(csv.find("\nmean,files,"), std::string::npos);
-  const std::string table = FormatStereoEvalTable(r);
+  const std::string table = FormatStereoEvalTable(again);
   EXPECT_NE(table.find("plane"), std::string::npos);
   EXPECT_NE(table.find("bad-2"), std::string::npos);
 }

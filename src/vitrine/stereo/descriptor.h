@@ -45,8 +45,8 @@ class DescriptorImage {
   int width() const { return width_; }
   int height() const { return height_; }
   bool empty() const { return width_ == 0; }
-  const uint8_t* at(int u, int v) const { return data_ + (static_cast<size_t>(v) * width_ + u) * kDescriptorBytes; }
-  uint8_t* at(int u, int v) { return data_ + (static_cast<size_t>(v) * width_ + u) * kDescriptorBytes; }
+  const uint8_t* at(int u, int v) const { return data_ + (static_cast<std::ptrdiff_t>(v) * width_ + u) * kDescriptorBytes; }
+  uint8_t* at(int u, int v) { return data_ + (static_cast<std::ptrdiff_t>(v) * width_ + u) * kDescriptorBytes; }
   // Texture measure: SAD of the descriptor against a flat patch (all bytes 128).
   int Texture(int u, int v) const {
     alignas(16) static constexpr uint8_t kFlat[kDescriptorBytes] = {128, 128, 128, 128, 128, 128, 128, 128,

@@ -395,7 +395,10 @@ VITRINE_AVX2 void DenseGroupAvx2(const DenseContext& c, int v, bool ref_is_left,
   const __m256i tri = _mm256_permutevar8x32_epi32(_mm256_load_si256(reinterpret_cast<const __m256i*>(tri_px)), lane_px);
   const __m256i plane_mask = _mm256_and_si256(_mm256_cmpgt_epi32(tri, _mm256_set1_epi32(-1)), active);
   const __m256i tri3 = _mm256_mullo_epi32(_mm256_max_epi32(tri, _mm256_setzero_si256()), _mm256_set1_epi32(3));
-  const float* planes = reinterpret_cast<const float*>(c.prior->planes.data());
+  // No triangle (no plane) masks every lane off: point the gathers at zeros, not at a null pointer.
+  static constexpr float kNoPlane[3] = {0, 0, 0};
+  const float* planes =
+      c.prior->planes.empty() ? kNoPlane : reinterpret_cast<const float*>(c.prior->planes.data());
   const __m256 fmask = _mm256_castsi256_ps(plane_mask);
   const __m256 pa = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), planes, tri3, fmask, 4);
   const __m256 pb = _mm256_mask_i32gather_ps(_mm256_setzero_ps(), planes + 1, tri3, fmask, 4);

@@ -14,6 +14,17 @@
 #include "vitrine/twin/frame_source.h"
 #include "vitrine/twin/twin_sink.h"
 
+// In the sanitizer build: no leak check for this binary. The frame-source tests probe videos and cameras
+// through OpenCV's videoio, whose dynamically loaded backends leak from libraries they unload again (so
+// LeakSanitizer cannot name them to suppress); ASan and UBSan still stop the tests.
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer)
+extern "C" const char* __asan_default_options() { return "detect_leaks=0"; }
+#endif
+#elif defined(__SANITIZE_ADDRESS__)
+extern "C" const char* __asan_default_options() { return "detect_leaks=0"; }
+#endif
+
 namespace vitrine::twin {
 namespace {
 
