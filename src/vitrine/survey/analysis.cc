@@ -200,7 +200,7 @@ SurveyReport AnalyzeSurvey(const RawResponses& raw, const Questionnaire& q, cons
         throw InputError(src, fmt::format("{}, column {}: '{}' is not a whole score on the {}-{} scale", row_name(r),
                                           items[i]->column, cell, rep.scale.min, rep.scale.max));
       }
-      if (!rep.scale.Contains(static_cast<int>(*v)) || std::abs(*v) > 1e6) {
+      if (std::abs(*v) > 1e6 || !rep.scale.Contains(static_cast<int>(*v))) {  // range first: the cast needs it
         throw InputError(src, fmt::format("{}, column {}: {} is outside the scale {}-{}", row_name(r), items[i]->column,
                                           cell, rep.scale.min, rep.scale.max));
       }
