@@ -80,6 +80,17 @@ void ClassConfig::Check() const {
   p.ThrowIfAny();
 }
 
+std::filesystem::path ShippedClassConfigPath() {
+  return std::filesystem::path(VITRINE_SOURCE_DIR) / "data" / "detect" / "office_classes.yaml";
+}
+
+ClassConfig LoadClassConfigOrDefault(const std::filesystem::path& path) {
+  if (!path.empty()) return LoadClassConfig(path);
+  std::error_code ec;
+  if (std::filesystem::is_regular_file(ShippedClassConfigPath(), ec)) return LoadClassConfig(ShippedClassConfigPath());
+  return DefaultClassConfig();
+}
+
 ClassConfig DefaultClassConfig() {
   ClassConfig cfg;
   auto add = [&](const char* name, const char* label, Mobility m) {
@@ -174,12 +185,43 @@ ClassConfig ReadClassConfig(const YAML::Node& root, const std::string& name) {
     read("partially_movable", cfg.partially_movable_period_s);
     read("immovable", cfg.immovable_period_s);
   }
+  const YAML::Node thresholds = root["score_thresholds"];
+  if (Present(thresholds)) {
+    if (!thresholds.IsMap()) throw InputError(name, "score_thresholds must be a mapping model -> {class: threshold}" + YamlLineSuffix(thresholds));
+    for (auto it = thresholds.begin(); it != thresholds.end(); ++it) {
+      if (!YamlIsString(it->first)) throw InputError(name, "score_thresholds: model names must be strings" + YamlLineSuffix(it->first));
+      const std::string model = it->first.Scalar();
+      const std::string where = fmt::format("{}: score_thresholds.{}{}", name, model, YamlLineSuffix(it->second));
+      if (!it->second.IsMap()) throw InputError(where, "must be a mapping class -> threshold");
+      ModelThresholds t;
+      for (auto c = it->second.begin(); c != it->second.end(); ++c) {
+        if (!YamlIsString(c->first)) throw InputError(where, "class names must be strings");
+        const std::string key = c->first.Scalar();
+        const std::optional<double> v = YamlIsPlainNumber(c->second) ? YamlNumber(c->second) : std::nullopt;
+        if (!v || !(*v >= 0 && *v <= 1)) throw InputError(where, fmt::format("{} must be a number in [0, 1]", key));
+        if (key == "default") {
+          t.default_threshold = static_cast<float>(*v);
+          continue;
+        }
+        const eval::CocoCategory* coco = FindCocoCategory(key);
+        if (!coco) throw InputError(where, fmt::format("\"{}\" is not a COCO class name", key));
+        t.per_class[coco->id] = static_cast<float>(*v);
+      }
+      cfg.score_thresholds[model] = t;
+    }
+  }
   try {
     cfg.Check();
   } catch (const OptionsError& e) {
     throw InputError(name, e.what());
   }
   return cfg;
+}
+
+std::string CocoName(int id) {
+  for (const auto& k : eval::Coco80Categories())
+    if (k.id == id) return k.name;
+  return std::to_string(id);
 }
 
 }  // namespace
@@ -197,13 +239,43 @@ void SaveClassConfig(const std::filesystem::path& path, const ClassConfig& cfg) 
     s += fmt::format(
         "  ],\n  \"update_period_s\": {{\"movable\": {}, \"partially_movable\": {}, \"immovable\": {}}}\n}}\n",
         cfg.movable_period_s, cfg.partially_movable_period_s, cfg.immovable_period_s);
+    if (!cfg.score_thresholds.empty()) {
+      s.resize(s.size() - 3);  // reopen the object: drop "\n}\n"
+      s += ",\n  \"score_thresholds\": {";
+      bool first_model = true;
+      for (const auto& [model, t] : cfg.score_thresholds) {
+        s += fmt::format("{}\n    \"{}\": {{", first_model ? "" : ",", model);
+        first_model = false;
+        bool first = true;
+        if (t.default_threshold >= 0) s += fmt::format("\"default\": {:.3f}", t.default_threshold), first = false;
+        for (const auto& [id, v] : t.per_class)
+          s += fmt::format("{}\"{}\": {:.3f}", first ? "" : ", ", CocoName(id), v), first = false;
+        s += "}";
+      }
+      s += "\n  }\n}\n";
+    }
   } else {
-    s = "# Vitrine classes of interest and their mobility\nclasses:\n";
+    s = "# Vitrine classes of interest (COCO names or ids) and how often the twin refreshes them.\n"
+        "# movable: every frame; partially_movable: every 5 minutes; immovable: every 24 hours.\n";
+    if (!cfg.score_thresholds.empty())
+      s += "# score_thresholds: per model (its description's name), fitted by `vitrine eval detect --fit-thresholds`.\n";
+    s += "classes:\n";
     for (const auto& c : cfg.classes)
       s += fmt::format("  - {{ id: {}, name: \"{}\", label: \"{}\", mobility: {} }}\n", c.category_id, c.name, c.label,
                        MobilityName(c.mobility));
     s += fmt::format("update_period_s: {{ movable: {}, partially_movable: {}, immovable: {} }}\n", cfg.movable_period_s,
                      cfg.partially_movable_period_s, cfg.immovable_period_s);
+    if (!cfg.score_thresholds.empty()) {
+      s += "score_thresholds:\n";
+      for (const auto& [model, t] : cfg.score_thresholds) {
+        s += fmt::format("  \"{}\": {{", model);
+        bool first = true;
+        if (t.default_threshold >= 0) s += fmt::format(" default: {:.3f}", t.default_threshold), first = false;
+        for (const auto& [id, v] : t.per_class)
+          s += fmt::format("{} \"{}\": {:.3f}", first ? "" : ",", CocoName(id), v), first = false;
+        s += " }\n";
+      }
+    }
   }
   WriteFileAtomically(path, s);
 }

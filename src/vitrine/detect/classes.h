@@ -10,6 +10,7 @@
 // `name` is a COCO class name (Darknet spellings such as "diningtable" accepted)
 // or `id` a COCO category id; `label` is the name shown to users (default: name).
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -28,8 +29,18 @@ struct InterestClass {
   Mobility mobility = Mobility::kMovable;
 };
 
+// Score thresholds fitted on data for one model (`vitrine eval detect --fit-thresholds`):
+//   score_thresholds:
+//     picodet-s-416: { default: 0.35, person: 0.41, "dining table": 0.30 }
+struct ModelThresholds {
+  float default_threshold = -1;     // -1: the model's own
+  std::map<int, float> per_class;  // COCO category id -> threshold
+  bool operator==(const ModelThresholds&) const = default;
+};
+
 struct ClassConfig {
   std::vector<InterestClass> classes;
+  std::map<std::string, ModelThresholds> score_thresholds;  // by model name (model description "name")
   double movable_period_s = 0;         // 0 = every frame
   double partially_movable_period_s = 300;
   double immovable_period_s = 86400;
@@ -45,6 +56,10 @@ struct ClassConfig {
 // person, chair (movable); keyboard, laptop, tv "monitor", mouse (partially movable);
 // dining table "desk", refrigerator, couch (immovable).
 ClassConfig DefaultClassConfig();
+// data/detect/office_classes.yaml of the source tree (the defaults plus fitted score thresholds).
+std::filesystem::path ShippedClassConfigPath();
+// `path` when given, else the shipped file when present, else DefaultClassConfig().
+ClassConfig LoadClassConfigOrDefault(const std::filesystem::path& path);
 // .yaml/.yml/.json; throws InputError naming the file and the problem.
 ClassConfig LoadClassConfig(const std::filesystem::path& path);
 // The same, from the file's text: JSON when `json`, else YAML (`name` is used in error messages). Both

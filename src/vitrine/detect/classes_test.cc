@@ -36,6 +36,11 @@ TEST(Classes, YamlAndJsonRoundTrip) {
   ClassConfig c = DefaultClassConfig();
   c.classes[0].mobility = Mobility::kImmovable;
   c.partially_movable_period_s = 60;
+  ModelThresholds t;
+  t.default_threshold = 0.3f;
+  t.per_class = {{1, 0.35f}, {67, 0.125f}};  // person, dining table (a name with a space)
+  c.score_thresholds["yolox-nano-640"] = t;
+  c.score_thresholds["other"] = ModelThresholds{0.5f, {}};
   for (const char* name : {"c.yaml", "c.json"}) {
     SaveClassConfig(tmp / name, c);
     ClassConfig r = LoadClassConfig(tmp / name);
@@ -46,6 +51,7 @@ TEST(Classes, YamlAndJsonRoundTrip) {
       EXPECT_EQ(r.classes[i].mobility, c.classes[i].mobility);
     }
     EXPECT_EQ(r.partially_movable_period_s, 60);
+    EXPECT_EQ(r.score_thresholds, c.score_thresholds) << name;
   }
 }
 
@@ -72,6 +78,9 @@ TEST(Classes, ShippedConfigEqualsDefault) {
     EXPECT_EQ(shipped.classes[i].mobility, def.classes[i].mobility);
   }
   EXPECT_EQ(shipped.immovable_period_s, def.immovable_period_s);
+  // Fitted thresholds for the default model are shipped (vitrine eval detect --fit-thresholds).
+  EXPECT_TRUE(shipped.score_thresholds.count("yolox-nano-640"));
+  EXPECT_EQ(LoadClassConfigOrDefault("").score_thresholds, shipped.score_thresholds);
 }
 
 TEST(Classes, MalformedConfigsNameFileAndProblem) {
@@ -96,6 +105,11 @@ TEST(Classes, MalformedConfigsNameFileAndProblem) {
   // Found by fuzz/classes_fuzz: OpenCV's YAML parser throws std::length_error (not a cv::Exception)
   // on this text, which escaped as an internal error.
   expect("%YAML:1.\n   s:4\n   :", "cannot parse");
+  const std::string one = "classes:\n  - { name: chair, mobility: movable }\n";
+  expect(one + "score_thresholds: 0.3\n", "score_thresholds must be a mapping");
+  expect(one + "score_thresholds:\n  m: { unicorn: 0.3 }\n", "unicorn");
+  expect(one + "score_thresholds:\n  m: { chair: 1.5 }\n", "chair must be a number in [0, 1]");
+  expect(one + "score_thresholds:\n  m: [0.3]\n", "score_thresholds.m");
   EXPECT_THROW(LoadClassConfig(tmp / "missing.yaml"), InputError);
 }
 

@@ -4,11 +4,14 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <cmath>
 #include <opencv2/dnn.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "vitrine/core/error.h"
 #include "vitrine/core/file_util.h"
+#include "vitrine/detect/anchor_free_decode.h"
+#include "vitrine/detect/box_fusion.h"
 
 namespace vitrine::detect {
 
@@ -53,6 +56,16 @@ void DetectorOptions::Check() const {
   p.Require(tiles >= 0 && tiles <= 6, fmt::format("--tiles must be in [0, 6], got {}", tiles));
   p.Require(tile_overlap >= 0 && tile_overlap < 0.9, "tile overlap must be in [0, 0.9)");
   p.Require(threads >= 0, fmt::format("--threads must be >= 0, got {}", threads));
+  for (float t : class_thresholds)
+    p.Require(t >= 0 && t <= 1, fmt::format("per-class score thresholds must be in [0, 1], got {}", t));
+  p.Require(reg_max >= 1 && reg_max <= 64, fmt::format("reg_max must be in [1, 64], got {}", reg_max));
+  for (int s : strides) p.Require(s >= 1 && s <= 1024, fmt::format("strides must be in [1, 1024], got {}", s));
+  const InputNormalisation& n = normalisation;
+  p.Require(std::isfinite(n.scale) && n.scale > 0, fmt::format("input scale must be > 0, got {}", n.scale));
+  for (int c = 0; c < 3; ++c)
+    p.Require(std::isfinite(n.mean[c]) && std::isfinite(n.std[c]) && n.std[c] > 0,
+              fmt::format("input mean must be finite and std > 0, got mean {} std {}", n.mean[c], n.std[c]));
+  p.Require(std::isfinite(n.pad_value), "input pad value must be finite");
   p.ThrowIfAny();
 }
 
@@ -117,8 +130,16 @@ struct Detector::Impl {
   std::vector<eval::CocoCategory> classes;
   cv::Size input;
   bool darknet = false;
-  bool letterbox = false;
-  std::vector<bool> keep;  // per class index
+  ResizeMode resize = ResizeMode::kStretch;
+  std::vector<bool> keep;         // per class index
+  std::vector<float> thresholds;  // per class index
+  float candidate_conf = 0;       // lowest of them: what the decoders keep
+  std::vector<int> strides;
+
+  std::string ModelName() const {
+    if (!opt.description.empty()) return opt.description.string();
+    return darknet ? opt.darknet_cfg.string() : opt.onnx.string();
+  }
 
   explicit Impl(const DetectorOptions& o) : opt(o) {
     opt.Check();
@@ -165,7 +186,15 @@ struct Detector::Impl {
     input = opt.input_size.area() > 0 ? opt.input_size
             : (darknet && net_size.area() > 0) ? net_size
                                                 : cv::Size(640, 640);
-    letterbox = opt.resize == ResizeMode::kAuto ? !darknet : opt.resize == ResizeMode::kLetterbox;
+    resize = opt.resize != ResizeMode::kAuto ? opt.resize : darknet ? ResizeMode::kStretch : ResizeMode::kLetterbox;
+    if (!opt.class_thresholds.empty() && opt.class_thresholds.size() != classes.size())
+      throw OptionsError(fmt::format("{} per-class score thresholds for a model with {} classes",
+                                     opt.class_thresholds.size(), classes.size()));
+    thresholds = opt.class_thresholds.empty() ? std::vector<float>(classes.size(), opt.conf_threshold) : opt.class_thresholds;
+    candidate_conf = *std::min_element(thresholds.begin(), thresholds.end());
+    strides = opt.strides;
+    if (strides.empty() && opt.layout == OutputLayout::kPicoDet) strides = {8, 16, 32, 64};
+    if (strides.empty() && opt.layout == OutputLayout::kYoloX) strides = {8, 16, 32};
     keep.assign(classes.size(), opt.keep_classes.empty());
     for (int k : opt.keep_classes) {
       if (k < 0 || k >= static_cast<int>(classes.size()))
@@ -193,52 +222,73 @@ struct Detector::Impl {
     return views;
   }
 
-  // Flip TTA: NMS within each full-frame view, then weighted box fusion across the
-  // two views: boxes of one class with IoU >= 0.55 from different views are merged
-  // (score-weighted box, score = sum / 2), so an object seen in one view only keeps
-  // half its score. This lifts precision where plain NMS over the union would keep
-  // every one-view false positive. Tile candidates (kind 2) pass through unchanged.
-  static std::vector<Candidate> FuseFullFrameViews(const std::vector<Candidate>& cands, float conf) {
-    std::vector<Candidate> view[2], out;
+  // Flip TTA: weighted box fusion of the two full-frame views (box_fusion.h), so an
+  // object seen in one view only keeps half its score. Tile candidates (kind 2) pass
+  // through to the final NMS unchanged.
+  static std::vector<Candidate> FuseFullFrameViews(const std::vector<Candidate>& cands, const std::vector<float>& conf) {
+    std::vector<std::vector<Candidate>> view(2);
+    std::vector<Candidate> out;
     for (const Candidate& c : cands) (c.batch_index < 2 ? view[c.batch_index] : out).push_back(c);
-    struct Cluster {
-      Candidate fused;
-      double wsum = 0, x0 = 0, y0 = 0, x1 = 0, y1 = 0;
-      bool has[2] = {false, false};
-    };
-    std::vector<Candidate> pool;
-    for (int v = 0; v < 2; ++v)
-      for (int k : ClassWiseNms(view[v], 0.45f, 0)) pool.push_back(view[v][k]);
-    std::stable_sort(pool.begin(), pool.end(), [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
-    std::vector<Cluster> clusters;
-    for (const Candidate& c : pool) {
-      int best = -1;
-      double best_iou = 0.55;
-      for (size_t j = 0; j < clusters.size(); ++j) {
-        const Cluster& cl = clusters[j];
-        if (cl.fused.class_index != c.class_index || cl.has[c.batch_index]) continue;
-        const cv::Rect2f& a = cl.fused.box;
-        double inter = (a & c.box).area();
-        double iou = inter / (a.area() + c.box.area() - inter);
-        if (iou >= best_iou) best = static_cast<int>(j), best_iou = iou;
-      }
-      if (best < 0) {
-        clusters.push_back({c});
-        best = static_cast<int>(clusters.size()) - 1;
-      }
-      Cluster& cl = clusters[best];
-      cl.has[c.batch_index] = true;
-      cl.wsum += c.score;
-      cl.x0 += c.score * c.box.x, cl.y0 += c.score * c.box.y;
-      cl.x1 += c.score * (c.box.x + c.box.width), cl.y1 += c.score * (c.box.y + c.box.height);
-      cl.fused.box = cv::Rect2f(static_cast<float>(cl.x0 / cl.wsum), static_cast<float>(cl.y0 / cl.wsum),
-                                static_cast<float>((cl.x1 - cl.x0) / cl.wsum), static_cast<float>((cl.y1 - cl.y0) / cl.wsum));
-    }
-    for (Cluster& cl : clusters) {
-      cl.fused.score = static_cast<float>(cl.wsum / 2.0);
-      if (cl.fused.score >= conf) out.push_back(cl.fused);
-    }
+    for (const Candidate& c : FuseBoxes(view, FusionOptions{}))
+      if (c.score >= conf[c.class_index]) out.push_back(c);
     return out;
+  }
+
+  InputTransform TransformFor(cv::Size image) const {
+    switch (resize) {
+      case ResizeMode::kLetterbox: return InputTransform::Letterbox(image, input);
+      case ResizeMode::kLetterboxTopLeft: return InputTransform::LetterboxTopLeft(image, input);
+      default: return InputTransform::Stretch(image, input);
+    }
+  }
+
+  // Network input blob of resized views: (pixel * scale - mean) / std per channel.
+  cv::Mat MakeBlob(const std::vector<cv::Mat>& inputs) const {
+    const InputNormalisation& n = opt.normalisation;
+    cv::Mat blob = cv::dnn::blobFromImages(inputs, n.scale, cv::Size(), cv::Scalar(), n.swap_rb, /*crop=*/false);
+    if (n.mean != std::array<double, 3>{0, 0, 0} || n.std != std::array<double, 3>{1, 1, 1}) {
+      const size_t plane = static_cast<size_t>(input.width) * input.height;
+      for (int b = 0; b < blob.size[0]; ++b)
+        for (int c = 0; c < 3; ++c) {
+          float* p = blob.ptr<float>(b, c);
+          const float m = static_cast<float>(n.mean[c]), inv = static_cast<float>(1.0 / n.std[c]);
+          for (size_t i = 0; i < plane; ++i) p[i] = (p[i] - m) * inv;
+        }
+    }
+    return blob;
+  }
+
+  std::vector<cv::Mat> Forward(const cv::Mat& blob) {
+    std::vector<cv::Mat> outs;
+    try {
+      net.setInput(blob);
+      net.forward(outs, out_names);
+    } catch (const cv::Exception& e) {
+      throw InputError(ModelName(), fmt::format("forward pass failed at input {}x{}: {}", input.width, input.height, e.err));
+    }
+    return outs;
+  }
+
+  // Candidates of view `b` of a forward pass over `batch` views.
+  std::vector<Candidate> Decode(const std::vector<cv::Mat>& outs, int batch, int b) const {
+    const int nc = static_cast<int>(classes.size());
+    if (opt.layout == OutputLayout::kPicoDet)
+      return DecodePicoDet(outs, input, strides, opt.reg_max, candidate_conf, nc, batch, b, ModelName());
+    std::vector<Candidate> cands;
+    for (const cv::Mat& out : outs) {
+      if (opt.layout == OutputLayout::kYoloX) {
+        if (outs.size() != 1) throw InputError(ModelName(), fmt::format("a YOLOX head has 1 output, the model has {}", outs.size()));
+        return DecodeYoloX(out, input, strides, candidate_conf, nc, batch, b, ModelName());
+      }
+      // A darknet model's [B, N, 5 + C] has the shape of a YOLOv5 output but other semantics.
+      OutputLayout layout = opt.layout != OutputLayout::kAuto ? opt.layout
+                            : darknet                        ? OutputLayout::kDarknet
+                                                             : DetectLayout(out, nc, ModelName());
+      // The darknet layer stacks the batch in rows; ONNX exports keep a batch axis.
+      auto c = DecodeOutput(out, layout, input, candidate_conf, nc, batch, b);
+      cands.insert(cands.end(), c.begin(), c.end());
+    }
+    return cands;
   }
 
   std::vector<std::vector<Detection>> Run(const std::vector<cv::Mat>& images) {
@@ -254,46 +304,36 @@ struct Detector::Impl {
     for (const View& v : views) {
       cv::Mat crop = bgr[v.image](v.region);
       if (v.flipped) cv::flip(crop, crop, 1);
-      transforms.push_back(letterbox ? InputTransform::Letterbox(crop.size(), input)
-                                     : InputTransform::Stretch(crop.size(), input));
-      inputs.push_back(ApplyInputTransform(crop, transforms.back()));
-    }
-    cv::Mat blob = cv::dnn::blobFromImages(inputs, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/true, /*crop=*/false);
-    std::vector<cv::Mat> outs;
-    try {
-      net.setInput(blob);
-      net.forward(outs, out_names);
-    } catch (const cv::Exception& e) {
-      throw InputError(darknet ? opt.darknet_cfg.string() : opt.onnx.string(),
-                       fmt::format("forward pass failed at input {}x{}: {}", input.width, input.height, e.err));
+      transforms.push_back(TransformFor(crop.size()));
+      inputs.push_back(ApplyInputTransform(crop, transforms.back(), opt.normalisation.interpolation,
+                                           opt.normalisation.pad_value));
     }
     const int nc = static_cast<int>(classes.size());
     const int B = static_cast<int>(views.size());
+    // Anchor-free exports have a fixed batch of one: one forward pass per view.
+    const bool per_view = opt.layout == OutputLayout::kPicoDet || opt.layout == OutputLayout::kYoloX;
     std::vector<std::vector<Candidate>> per_image(images.size());
-    for (const cv::Mat& out : outs) {
-      // A darknet model's [B, N, 5 + C] has the shape of a YOLOv5 output but other semantics.
-      OutputLayout layout = opt.layout != OutputLayout::kAuto ? opt.layout
-                            : darknet                        ? OutputLayout::kDarknet
-                                                             : DetectLayout(out, nc, "model output");
-      // The darknet layer stacks the batch in rows; ONNX exports keep a batch axis.
-      for (int b = 0; b < B; ++b) {
-        for (Candidate c : DecodeOutput(out, layout, input, opt.conf_threshold, nc, B, b)) {
-          if (c.class_index >= nc || !keep[c.class_index]) continue;
-          const View& v = views[b];
-          cv::Rect2f r = transforms[b].ToImage(c.box);
-          if (v.flipped) r.x = v.region.width - r.x - r.width;
-          r.x += v.region.x;
-          r.y += v.region.y;
-          c.box = r;
-          c.batch_index = v.flipped ? 1 : (v.region.size() == bgr[v.image].size() ? 0 : 2);  // view kind
-          if (c.box.width <= 0 || c.box.height <= 0) continue;
-          per_image[v.image].push_back(c);
-        }
+    std::vector<cv::Mat> outs;
+    if (!per_view) outs = Forward(MakeBlob(inputs));
+    for (int b = 0; b < B; ++b) {
+      if (per_view) outs = Forward(MakeBlob({inputs[b]}));
+      for (Candidate c : per_view ? Decode(outs, 1, 0) : Decode(outs, B, b)) {
+        if (c.class_index < 0 || c.class_index >= nc || !keep[c.class_index] || !(c.score >= thresholds[c.class_index]))
+          continue;
+        const View& v = views[b];
+        cv::Rect2f r = transforms[b].ToImage(c.box);
+        if (v.flipped) r.x = v.region.width - r.x - r.width;
+        r.x += v.region.x;
+        r.y += v.region.y;
+        c.box = r;
+        c.batch_index = v.flipped ? 1 : (v.region.size() == bgr[v.image].size() ? 0 : 2);  // view kind
+        if (c.box.width <= 0 || c.box.height <= 0) continue;
+        per_image[v.image].push_back(c);
       }
     }
     std::vector<std::vector<Detection>> result(images.size());
     for (size_t i = 0; i < images.size(); ++i) {
-      const auto cands = opt.flip_tta ? FuseFullFrameViews(per_image[i], opt.conf_threshold) : per_image[i];
+      const auto cands = opt.flip_tta ? FuseFullFrameViews(per_image[i], thresholds) : per_image[i];
       for (int k : ClassWiseNms(cands, opt.nms_threshold, opt.max_detections)) {
         const Candidate& c = cands[k];
         result[i].push_back({c.box, c.class_index, classes[c.class_index].id, c.score});

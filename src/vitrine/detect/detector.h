@@ -3,6 +3,7 @@
 // YOLO exports (v5/v7/v8, decoded by output shape). Plain resize or letterbox,
 // confidence threshold, class-wise NMS, batches, optional test-time flip and tiling.
 #include <filesystem>
+#include <array>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
@@ -16,7 +17,20 @@ namespace vitrine::detect {
 // Largest network input side accepted (an input of 4096 x 4096 is already a 200 MB blob).
 constexpr int kMaxInputSide = 4096;
 
-enum class ResizeMode { kAuto, kStretch, kLetterbox };  // auto: stretch for darknet, letterbox for ONNX
+// auto: stretch for darknet, letterbox for ONNX; top-left: letterbox with the image in the corner (YOLOX).
+enum class ResizeMode { kAuto, kStretch, kLetterbox, kLetterboxTopLeft };
+
+// How pixels become network input values: v = (pixel * scale - mean[c]) / std[c], channel c
+// in the network's order (RGB when swap_rb), after resizing with `interpolation` (cv::InterpolationFlags).
+struct InputNormalisation {
+  double scale = 1.0 / 255.0;
+  std::array<double, 3> mean{0, 0, 0};
+  std::array<double, 3> std{1, 1, 1};
+  bool swap_rb = true;
+  int interpolation = 1;  // cv::INTER_LINEAR
+  double pad_value = 114;  // letterbox border, in pixel units
+  bool operator==(const InputNormalisation&) const = default;
+};
 
 struct DetectorOptions {
   std::filesystem::path darknet_cfg, darknet_weights;  // either these two ...
@@ -25,7 +39,14 @@ struct DetectorOptions {
   cv::Size input_size{0, 0};    // 0 = [net] width/height of the cfg, 640x640 for ONNX
   ResizeMode resize = ResizeMode::kAuto;
   OutputLayout layout = OutputLayout::kAuto;
+  InputNormalisation normalisation;
+  std::vector<int> strides;  // anchor-free heads (picodet, yolox); empty = the layout's usual ones
+  int reg_max = 7;           // picodet: distance bins per side - 1
+  std::string model_name;    // from a model description; names fitted score thresholds
+  std::filesystem::path description;  // the model description JSON these options came from, if any
   float conf_threshold = 0.25f;
+  // Per model class index (empty = conf_threshold for every class); see ApplyScoreThresholds.
+  std::vector<float> class_thresholds;
   float nms_threshold = 0.45f;
   int max_detections = 100;  // per image, after NMS (COCO evaluates at most 100)
   // Model class indices to keep (empty = all). See ClassConfig::ClassIndices.

@@ -8,6 +8,7 @@
 #include "vitrine/core/error.h"
 #include "vitrine/core/file_util.h"
 #include "vitrine/detect/classes.h"
+#include "vitrine/detect/model_description.h"
 #include "vitrine/detect/models.h"
 #include "vitrine/eval/detection_eval.h"
 #include "vitrine/testing/test_utils.h"
@@ -17,8 +18,9 @@ namespace {
 
 using vitrine::testing::SharedData;
 
+// The shipped Yolo-Fastest 1.1 (Darknet): fast, and the Darknet import paths.
 DetectorOptions SmallModel(float conf = 0.25f) {
-  DetectorOptions o = DefaultModelOptions();
+  DetectorOptions o = FastModelOptions();
   o.conf_threshold = conf;
   return o;
 }
@@ -110,12 +112,9 @@ TEST(Detector, ClassFilterAndFlipTta) {
   EXPECT_GE(matched, static_cast<int>(d1.size()) - 1);
 }
 
-TEST(Detector, ShippedModelAccuracyOnSharedCocoImages) {
-  // 31 COCO val2017 images, 9 office classes. Measured: AP50 0.509, F1@0.25 0.454
-  // (the XL model: 0.650 / 0.542, as pycocotools on its thresh-0 reference file).
+eval::DetectionEvalResult EvaluateOnSharedImages(DetectorOptions o) {
   const auto dir = SharedData("detection/coco_val2017_indoor");
   eval::CocoDataset gt = eval::ReadCocoDataset(dir / "instances.json");
-  DetectorOptions o = SmallModel(0.001f);
   o.keep_classes = DefaultClassConfig().ClassIndices(eval::Coco80Categories());
   Detector det(o);
   std::vector<eval::CocoAnnotation> res;
@@ -133,9 +132,51 @@ TEST(Detector, ShippedModelAccuracyOnSharedCocoImages) {
   }
   eval::DetectionEvalOptions eo;
   eo.category_ids = DefaultClassConfig().CategoryIds();
-  eval::DetectionEvalResult r = eval::EvaluateDetections(gt, res, eo);
+  return eval::EvaluateDetections(gt, res, eo);
+}
+
+TEST(Detector, FastModelAccuracyOnSharedCocoImages) {
+  // 31 COCO val2017 images, 9 office classes. Measured: AP50 0.509, F1@0.25 0.454
+  // (the XL model: 0.650 / 0.542, as pycocotools on its thresh-0 reference file).
+  eval::DetectionEvalResult r = EvaluateOnSharedImages(SmallModel(0.001f));
   EXPECT_NEAR(r.stats[1], 0.509, 0.02);
   EXPECT_NEAR(r.overall.f1, 0.454, 0.02);
+}
+
+TEST(Detector, AnchorFreeModelsReproduceTheirReferenceAccuracy) {
+  // models/*/meta.json (pycocotools on the same images): PicoDet-S 416 AP50 0.748, AP 0.557,
+  // F1@0.25 0.546; YOLOX-Nano 416 AP50 0.684, AP 0.487. A wrong decoder, normalisation or
+  // letterbox loses far more than the tolerance.
+  DetectorOptions pd = ReadModelDescription(DefaultModelDir() / "picodet-s-416");
+  pd.conf_threshold = 0.001f;
+  eval::DetectionEvalResult p = EvaluateOnSharedImages(pd);
+  EXPECT_NEAR(p.stats[1], 0.748, 0.015);
+  EXPECT_NEAR(p.stats[0], 0.557, 0.015);
+  DetectorOptions yx = DefaultModelOptions();
+  yx.conf_threshold = 0.001f;
+  yx.input_size = {416, 416};
+  eval::DetectionEvalResult y = EvaluateOnSharedImages(yx);
+  EXPECT_NEAR(y.stats[1], 0.684, 0.015);
+  EXPECT_NEAR(y.stats[0], 0.487, 0.015);
+}
+
+TEST(Detector, PerClassThresholds) {
+  DetectorOptions o = SmallModel(0.05f);
+  const cv::Mat img = OfficeImage();
+  const auto all = Detector(o).Detect(img);
+  o.class_thresholds.assign(80, 0.05f);
+  o.class_thresholds[62] = 1.0f;  // model index 62 = tv (COCO id 72): shut off
+  const auto some = Detector(o).Detect(img);
+  EXPECT_TRUE(Has(all, 72));
+  EXPECT_FALSE(Has(some, 72));
+  int others_all = 0, others_some = 0;
+  for (const auto& d : all) others_all += d.category_id != 72;
+  for (const auto& d : some) others_some += d.category_id != 72;
+  EXPECT_EQ(others_all, others_some);
+  o.class_thresholds.resize(20);
+  EXPECT_THROW(Detector{o}, OptionsError);
+  o.class_thresholds.assign(80, 1.5f);
+  EXPECT_THROW(Detector{o}, OptionsError);
 }
 
 TEST(Detector, BadInputsAreInputErrors) {

@@ -38,6 +38,8 @@ const char* LayoutName(OutputLayout layout) {
     case OutputLayout::kYoloV5: return "v5";
     case OutputLayout::kYoloV8: return "v8";
     case OutputLayout::kYoloEndToEnd: return "e2e";
+    case OutputLayout::kPicoDet: return "picodet";
+    case OutputLayout::kYoloX: return "yolox";
   }
   return "?";
 }
@@ -48,7 +50,9 @@ OutputLayout ParseLayout(const std::string& name) {
   if (name == "v5" || name == "v7" || name == "yolov5" || name == "yolov7") return OutputLayout::kYoloV5;
   if (name == "v8" || name == "yolov8") return OutputLayout::kYoloV8;
   if (name == "e2e" || name == "end2end") return OutputLayout::kYoloEndToEnd;
-  throw OptionsError(fmt::format("unknown output layout \"{}\" (auto, darknet, v5, v7, v8, e2e)", name));
+  if (name == "picodet") return OutputLayout::kPicoDet;
+  if (name == "yolox") return OutputLayout::kYoloX;
+  throw OptionsError(fmt::format("unknown output layout \"{}\" (auto, darknet, v5, v7, v8, e2e, picodet, yolox)", name));
 }
 
 OutputLayout DetectLayout(const cv::Mat& out, int nc, const std::string& what) {
@@ -154,6 +158,9 @@ std::vector<Candidate> DecodeOutput(const cv::Mat& out, OutputLayout layout, cv:
       }
       break;
     }
+    case OutputLayout::kPicoDet:
+    case OutputLayout::kYoloX:
+      throw OptionsError(fmt::format("layout {} is decoded by anchor_free_decode.h, not DecodeOutput", LayoutName(layout)));
     case OutputLayout::kAuto: break;
   }
   return cands;
@@ -180,6 +187,12 @@ InputTransform InputTransform::Letterbox(cv::Size image, cv::Size input) {
   return t;
 }
 
+InputTransform InputTransform::LetterboxTopLeft(cv::Size image, cv::Size input) {
+  InputTransform t = Letterbox(image, input);
+  t.pad_x = t.pad_y = 0;
+  return t;
+}
+
 cv::Rect2f InputTransform::ToImage(const cv::Rect2f& b, bool clip) const {
   double x0 = (b.x - pad_x) / scale_x, y0 = (b.y - pad_y) / scale_y;
   double x1 = (b.x + b.width - pad_x) / scale_x, y1 = (b.y + b.height - pad_y) / scale_y;
@@ -193,17 +206,17 @@ cv::Rect2f InputTransform::ToImage(const cv::Rect2f& b, bool clip) const {
                     static_cast<float>(y1 - y0));
 }
 
-cv::Mat ApplyInputTransform(const cv::Mat& bgr, const InputTransform& t) {
-  if (t.pad_x == 0 && t.pad_y == 0) {
+cv::Mat ApplyInputTransform(const cv::Mat& bgr, const InputTransform& t, int interpolation, double pad) {
+  const int w = std::min(t.input_size.width, static_cast<int>(std::round(t.image_size.width * t.scale_x)));
+  const int h = std::min(t.input_size.height, static_cast<int>(std::round(t.image_size.height * t.scale_y)));
+  if (w == t.input_size.width && h == t.input_size.height) {
     cv::Mat out;
-    cv::resize(bgr, out, t.input_size, 0, 0, cv::INTER_LINEAR);
+    cv::resize(bgr, out, t.input_size, 0, 0, interpolation);
     return out;
   }
-  cv::Mat canvas(t.input_size, bgr.type(), cv::Scalar::all(114));
-  int w = static_cast<int>(std::round(t.image_size.width * t.scale_x));
-  int h = static_cast<int>(std::round(t.image_size.height * t.scale_y));
+  cv::Mat canvas(t.input_size, bgr.type(), cv::Scalar::all(pad));
   cv::Mat roi = canvas(cv::Rect(static_cast<int>(t.pad_x), static_cast<int>(t.pad_y), w, h));
-  cv::resize(bgr, roi, roi.size(), 0, 0, cv::INTER_LINEAR);
+  cv::resize(bgr, roi, roi.size(), 0, 0, interpolation);
   return canvas;
 }
 

@@ -15,10 +15,12 @@ enum class OutputLayout {
   kYoloV5,        // YOLOv5 / YOLOv7 ONNX: [B, N, 5 + C], pixels of the input, score = obj * class
   kYoloV8,        // YOLOv8 ONNX: [B, 4 + C, N] (channels first), pixels of the input, score = class, no objectness
   kYoloEndToEnd,  // YOLOv7 export with NMS inside: [N, 7] rows [batch, x0, y0, x1, y1, class, score], pixels
+  kPicoDet,       // PicoDet: per stride [B, N, C] class scores + [B, N, 4 (reg_max + 1)] distance bins (anchor_free_decode.h)
+  kYoloX,         // YOLOX: [B, N, 5 + C] raw grid head over all strides (anchor_free_decode.h)
 };
 
 const char* LayoutName(OutputLayout layout);
-OutputLayout ParseLayout(const std::string& name);  // auto|darknet|v5|v7|v8|e2e; throws OptionsError
+OutputLayout ParseLayout(const std::string& name);  // auto|darknet|v5|v7|v8|e2e|picodet|yolox; throws OptionsError
 
 // Picks the layout of one output tensor. `num_classes` (> 0) disambiguates
 // [B, N, 5 + C] from [B, 4 + C, N]. Throws InputError naming `what` when the shape
@@ -48,11 +50,15 @@ struct InputTransform {
   static InputTransform Stretch(cv::Size image, cv::Size input);
   // Same scale on both axes, centred, padded (YOLOv5/v8 style).
   static InputTransform Letterbox(cv::Size image, cv::Size input);
+  // Same scale on both axes, image at the top-left corner, padded right/bottom (YOLOX style).
+  static InputTransform LetterboxTopLeft(cv::Size image, cv::Size input);
   cv::Rect2f ToImage(const cv::Rect2f& input_box, bool clip = true) const;
 };
 
-// Resizes `bgr` into the network input as `t` says (letterbox pad value 114).
-cv::Mat ApplyInputTransform(const cv::Mat& bgr, const InputTransform& t);
+// Resizes `bgr` into the network input as `t` says (letterbox pad value `pad`),
+// with cv::resize's `interpolation`.
+cv::Mat ApplyInputTransform(const cv::Mat& bgr, const InputTransform& t, int interpolation = 1 /* cv::INTER_LINEAR */,
+                            double pad = 114);
 
 // Class-wise NMS (cv::dnn::NMSBoxes once per class), then the `max_detections`
 // best by score (0 = all). Returns indices into `candidates`, best first.
