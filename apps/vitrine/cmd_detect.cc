@@ -66,7 +66,7 @@ void AddDetectCommand(CLI::App& app) {
     o.detector = detect::ResolveModel(a->cfg, a->weights, a->onnx);
     if (!a->names.empty()) o.detector.names = a->names;
     const cv::Size described_size = o.detector.input_size;
-    if (a->input_size > 0) o.detector.input_size = {a->input_size, a->input_size};
+    if (a->input_size != 0) o.detector.input_size = {a->input_size, a->input_size};
     if (a->resize != "auto")
       o.detector.resize = a->resize == "stretch"     ? detect::ResizeMode::kStretch
                           : a->resize == "letterbox" ? detect::ResizeMode::kLetterbox

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "cli_test_util.h"
+#include "vitrine/core/file_util.h"
 #include "vitrine/testing/test_utils.h"
 
 namespace vitrine::clitest {
@@ -187,6 +188,67 @@ TEST(CliMiscDetect, HugeInputSizeAndBatchAreRefusedUpFront) {
   ExpectRefusal(RunVitrine({"detect", a, "-o", o, "--threads", "-1"}), 3, {"--threads"});
   ExpectRefusal(RunVitrine({"detect", a, "-o", o, "--video-stride", "0"}), 3, {"--video-stride"});
   EXPECT_FALSE(fs::exists(dir / "det.json"));
+}
+
+TEST(CliMiscDetect, BadModelDescriptionsNameTheFile) {
+  TempDir dir;
+  WriteBytes(dir / "a.png", Encoded(".png", Noise(64, 48)));
+  const std::string a = (dir / "a.png").string(), o = (dir / "det.json").string();
+  WriteBytes(dir / "bad.json", "{\"name\": ");
+  ExpectRefusal(RunVitrine({"detect", a, "-o", o, "--model", (dir / "bad.json").string()}), 2, {"bad.json", "JSON"});
+  WriteBytes(dir / "nofile.json", R"({"name": "m", "onnx": "gone.onnx", "decoder": "yolox"})");
+  ExpectRefusal(RunVitrine({"detect", a, "-o", o, "--model", (dir / "nofile.json").string()}), 2, {"nofile.json", "gone.onnx"});
+  WriteBytes(dir / "m.onnx", "not a protobuf");
+  WriteBytes(dir / "m.json", R"({"name": "m", "onnx": "m.onnx", "decoder": "yolox", "input": {"width": 416}})");
+  ExpectRefusal(RunVitrine({"detect", a, "-o", o, "--model", (dir / "m.json").string()}), 2, {"m.onnx"});
+  ExpectRefusal(RunVitrine({"detect", a, "-o", o, "--model", (dir / "m.json").string(), "--weights", "w"}), 3, {"--weights"});
+  EXPECT_FALSE(fs::exists(dir / "det.json"));
+}
+
+TEST(CliMiscEvalDetect, SweepFitAndSavedThresholds) {
+  TempDir dir;
+  WriteBytes(dir / "gt.json",
+             Gt(R"([{"id":1,"file_name":"a.jpg","width":64,"height":48},{"id":2,"file_name":"b.jpg","width":64,"height":48}])",
+                R"("annotations":[{"id":1,"image_id":1,"category_id":1,"bbox":[0,0,20,20],"area":400,"iscrowd":0},)"
+                R"({"id":2,"image_id":2,"category_id":1,"bbox":[0,0,20,20],"area":400,"iscrowd":0}],)"
+                R"("categories":[{"id":1,"name":"person"}])"));
+  WriteBytes(dir / "det.json", R"([{"image_id":1,"category_id":1,"bbox":[0,0,20,20],"score":0.8},)"
+                               R"({"image_id":2,"category_id":1,"bbox":[0,0,20,20],"score":0.7},)"
+                               R"({"image_id":2,"category_id":1,"bbox":[40,20,20,20],"score":0.3}])");
+  const std::vector<std::string> base{"eval", "detect", "--gt", (dir / "gt.json").string(), "--pred", (dir / "det.json").string()};
+  auto with = [&](std::vector<std::string> extra) {
+    std::vector<std::string> args = base;
+    args.insert(args.end(), extra.begin(), extra.end());
+    return RunVitrine(args);
+  };
+  ExpectRefusal(with({"--fit-thresholds", "--save-thresholds", (dir / "c.yaml").string()}), 3, {"--model-name"});
+  ExpectRefusal(with({"--save-thresholds", (dir / "c.yaml").string(), "--model-name", "m"}), 3, {"--fit-thresholds"});
+  ExpectRefusal(with({"--fit-thresholds", "--folds", "9"}), 3, {"--folds"});
+  ExpectRefusal(with({"--sweep", "--min-support", "-1"}), 3, {"--min-support"});
+  EXPECT_FALSE(fs::exists(dir / "c.yaml"));
+  const RunResult r = with({"--sweep", "--fit-thresholds", "--folds", "2", "--save-thresholds", (dir / "c.yaml").string(),
+                            "--model-name", "m"});
+  ExpectSuccess(r);
+  EXPECT_NE(r.out.find("| 0.35 | 1.000 | 1.000 | 1.000 | 2 | 0 | 0 |"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("2-fold cross-validation"), std::string::npos) << r.out;
+  const std::string saved = vitrine::ReadFile(dir / "c.yaml");
+  EXPECT_NE(saved.find("score_thresholds"), std::string::npos) << saved;
+  EXPECT_NE(saved.find("\"m\""), std::string::npos) << saved;
+}
+
+TEST(CliMiscDataset, FuseNeedsTwoResultFiles) {
+  TempDir dir;
+  WriteBytes(dir / "a.json", R"([{"image_id":1,"category_id":1,"bbox":[0,0,20,20],"score":0.8}])");
+  WriteBytes(dir / "b.json", R"([{"image_id":1,"category_id":1,"bbox":[1,0,20,20],"score":0.6}])");
+  const std::string a = (dir / "a.json").string(), b = (dir / "b.json").string(), o = (dir / "f.json").string();
+  ExpectRefusal(RunVitrine({"dataset", "fuse", a, "-o", o}), 3, {"two or more"});
+  ExpectRefusal(RunVitrine({"dataset", "fuse", a, b, "-o", o, "--weights", "1"}), 3, {"weights"});
+  ExpectRefusal(RunVitrine({"dataset", "fuse", a, b, "-o", o, "--fusion-iou", "0"}), 3, {"--fusion-iou"});
+  WriteBytes(dir / "bad.json", "[{]");
+  ExpectRefusal(RunVitrine({"dataset", "fuse", a, (dir / "bad.json").string(), "-o", o}), 2, {"bad.json"});
+  EXPECT_FALSE(fs::exists(dir / "f.json"));
+  ExpectSuccess(RunVitrine({"dataset", "fuse", a, b, "-o", o}));
+  EXPECT_NE(vitrine::ReadFile(dir / "f.json").find("0.7"), std::string::npos);
 }
 
 TEST(CliMiscDetect, TruncatedImageIsABadInputAndAnnotatedFolderIsRolledBack) {
