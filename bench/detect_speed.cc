@@ -1,66 +1,55 @@
-// End-to-end detection speed on 640x480 frames: Vitrine's Detector (BGR frame in,
-// final class-wise-NMS'd detections out) against OpenCV's own high-level
-// cv::dnn::DetectionModel on the same model, in the same process, alternating
-// runs; wall and CPU time per frame. Default: the shipped Yolo-Fastest 1.1, 2 threads.
-#include <sys/resource.h>
-
-#include <cstdlib>
-
+// End-to-end detection speed on 640x480 frames for each shipped model (or the models
+// given): Vitrine's Detector (BGR frame in, thresholded class-wise-NMS'd detections out)
+// against the same network's bare forward pass on a ready blob (what any caller pays at
+// least), and, for Darknet models, OpenCV's own cv::dnn::DetectionModel. Same process,
+// rounds alternating over all pipelines; wall and CPU time per frame.
 #include <CLI/CLI.hpp>
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
-#include <filesystem>
 #include <functional>
 #include <opencv2/dnn.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
-#include <thread>
 #include <vector>
 
 #include "vitrine/core/file_util.h"
+#include "vitrine/core/host_info.h"
 #include "vitrine/detect/detector.h"
+#include "vitrine/detect/model_description.h"
 #include "vitrine/detect/models.h"
 
 namespace {
 
-double CpuSeconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
-
 struct Timing {
   std::string name;
+  std::function<long(size_t)> run;  // frame index
   double wall = 0, cpu = 0;
-  long frames = 0;
-  long detections = 0;
+  long frames = 0, detections = 0;
 };
+
+cv::dnn::Net LoadNet(const vitrine::detect::DetectorOptions& o) {
+  cv::dnn::Net net = o.onnx.empty() ? cv::dnn::readNetFromDarknet(o.darknet_cfg.string(), o.darknet_weights.string())
+                                    : cv::dnn::readNetFromONNX(o.onnx.string());
+  net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+  net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+  return net;
+}
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"Detection speed: Vitrine Detector vs cv::dnn::DetectionModel, 640x480 frames"};
+  CLI::App app{"Detection speed per model: Vitrine Detector vs the bare forward pass (and cv::dnn::DetectionModel), 640x480"};
   std::string images = std::string(VITRINE_SHARED_DATA_DEFAULT) + "/detection/coco_val2017_indoor/images/*.jpg";
-  std::string cfg, weights;
-  int threads = 2, rounds = 5, frames_per_round = 60, input = 0;
-  float conf = 0.25f;
+  std::vector<std::string> models;
+  int threads = 2, rounds = 3, frames_per_round = 20;
   app.add_option("--images", images, "Frames (resized to 640x480)");
-  app.add_option("--model", cfg, "Darknet cfg (default: shipped Yolo-Fastest 1.1)");
-  app.add_option("--weights", weights, "Darknet weights");
+  app.add_option("--model", models, "Model descriptions (default: every shipped model, YOLOX also at 416)");
   app.add_option("--threads", threads, "OpenCV threads")->capture_default_str();
   app.add_option("--rounds", rounds, "Alternating rounds")->capture_default_str();
   app.add_option("--frames", frames_per_round, "Frames per round and pipeline")->capture_default_str();
-  app.add_option("--input-size", input, "Network input side (0 = model's)");
-  app.add_option("--conf", conf, "Confidence threshold")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
-
-  vitrine::detect::DetectorOptions opt = vitrine::detect::DefaultModelOptions();
-  if (!cfg.empty()) opt.darknet_cfg = cfg, opt.darknet_weights = weights;
-  opt.conf_threshold = conf;
-  opt.threads = threads;
-  opt.input_size = {input, input};
+  const std::string host = vitrine::DescribeHost();
   cv::setNumThreads(threads);
 
   std::vector<cv::Mat> frames;
@@ -69,72 +58,101 @@ int main(int argc, char** argv) {
     cv::resize(img, r, cv::Size(640, 480), 0, 0, cv::INTER_AREA);
     frames.push_back(r);
   }
-  std::vector<uchar> jpeg;
-  cv::imencode(".jpg", frames[0], jpeg);
-
-  vitrine::detect::Detector ours(opt);
-  const cv::Size in = ours.input_size();
-  cv::dnn::DetectionModel peer(opt.darknet_weights.string(), opt.darknet_cfg.string());
-  peer.setInputParams(1 / 255.0, in, cv::Scalar(), /*swapRB=*/true, /*crop=*/false);
-  peer.setNmsAcrossClasses(false);
-
-  std::vector<Timing> t(4);
-  t[0].name = "vitrine Detector, batch 1";
-  t[1].name = "vitrine Detector, batch 4";
-  t[2].name = "vitrine incl. JPEG decode (1 frame)";
-  t[3].name = "cv::dnn::DetectionModel (peer)";
-  auto measure = [&](Timing& tm, const std::function<long(int)>& run, int n, int step) {
-    double w0 = cv::getTickCount(), c0 = CpuSeconds();
-    long dets = 0;
-    for (int i = 0; i < n; i += step) dets += run(i);
-    tm.wall += (cv::getTickCount() - w0) / cv::getTickFrequency();
-    tm.cpu += CpuSeconds() - c0;
-    tm.frames += n;
-    tm.detections += dets;
-  };
-  auto frame = [&](int i) -> const cv::Mat& { return frames[i % frames.size()]; };
-  // Warm-up.
-  ours.Detect(frames[0]);
-  std::vector<int> ids;
-  std::vector<float> scores;
-  std::vector<cv::Rect> boxes;
-  peer.detect(frames[0], ids, scores, boxes, conf, 0.45f);
-
-  for (int r = 0; r < rounds; ++r) {
-    measure(t[0], [&](int i) { return static_cast<long>(ours.Detect(frame(i)).size()); }, frames_per_round, 1);
-    measure(t[3], [&](int i) {
-      peer.detect(frame(i), ids, scores, boxes, conf, 0.45f);
-      return static_cast<long>(boxes.size());
-    }, frames_per_round, 1);
-    measure(t[1], [&](int i) {
-      std::vector<cv::Mat> b{frame(i), frame(i + 1), frame(i + 2), frame(i + 3)};
-      long n = 0;
-      for (const auto& d : ours.DetectBatch(b)) n += static_cast<long>(d.size());
-      return n;
-    }, frames_per_round, 4);
-    measure(t[2], [&](int i) {
-      (void)i;
-      cv::Mat img = cv::imdecode(jpeg, cv::IMREAD_COLOR);
-      return static_cast<long>(ours.Detect(img).size());
-    }, frames_per_round, 1);
+  if (frames.empty()) {
+    std::fprintf(stderr, "no frames in %s\n", images.c_str());
+    return 2;
   }
-  std::printf("Detection, end to end on 640x480 BGR frames: %s, input %dx%d, %d OpenCV thread(s), conf %.2f\n",
-              opt.darknet_cfg.filename().string().c_str(), in.width, in.height, threads, conf);
-  double load[1] = {0};
-  getloadavg(load, 1);
-  std::printf("%d alternating rounds x %d frames per pipeline (%zu distinct frames); load average %.1f on %u cores\n",
-              rounds, frames_per_round, frames.size(), load[0], std::thread::hardware_concurrency());
-  std::printf("(wall time counts waiting for a busy CPU; on an idle machine wall ~ CPU ms / threads used)\n\n");
-  std::printf("| %-32s | %8s | %8s | %8s | %9s | %10s |\n", "pipeline", "wall ms", "FPS", "CPU ms", "dets/frm",
-              "FPS/peer");
-  std::printf("|%s|%s|%s|%s|%s|%s|\n", std::string(34, '-').c_str(), std::string(10, '-').c_str(),
-              std::string(10, '-').c_str(), std::string(10, '-').c_str(), std::string(11, '-').c_str(),
-              std::string(12, '-').c_str());
-  const double peer_fps = t[3].frames / t[3].wall;
-  for (const auto& tm : t) {
-    double fps = tm.frames / tm.wall;
-    std::printf("| %-32s | %8.2f | %8.1f | %8.2f | %9.2f | %10.2f |\n", tm.name.c_str(), 1e3 * tm.wall / tm.frames, fps,
-                1e3 * tm.cpu / tm.frames, static_cast<double>(tm.detections) / tm.frames, fps / peer_fps);
+
+  struct Model {
+    vitrine::detect::DetectorOptions opt;
+    std::string label;
+  };
+  std::vector<Model> list;
+  const auto dir = vitrine::detect::DefaultModelDir();
+  if (models.empty()) {
+    for (const char* m : {"yolo-fastest-1.1", "picodet-s-416", "yolox-nano"})
+      list.push_back({vitrine::detect::ReadModelDescription(dir / m), ""});
+    Model small{vitrine::detect::ReadModelDescription(dir / "yolox-nano"), ""};
+    small.opt.input_size = {416, 416};
+    list.push_back(small);
+  } else {
+    for (const auto& m : models) list.push_back({vitrine::detect::ReadModelDescription(m), ""});
+  }
+
+  std::vector<vitrine::detect::Detector> ours;
+  std::vector<cv::dnn::Net> nets;
+  std::vector<cv::dnn::DetectionModel> peers;
+  std::vector<std::vector<cv::Mat>> blobs;  // per model and frame
+  std::vector<Timing> t;
+  for (auto& m : list) {
+    m.opt.threads = threads;
+    m.label = m.opt.model_name + " @" + std::to_string(m.opt.input_size.width);
+    ours.emplace_back(m.opt);
+    nets.push_back(LoadNet(m.opt));
+    const cv::Size in = ours.back().input_size();
+    // Every frame's blob with the model's own input scaling and channel order (activations, and
+    // so the cost of exp in the heads, depend on the content); the per-channel std is left out.
+    const auto& n = m.opt.normalisation;
+    blobs.emplace_back();
+    for (const cv::Mat& f : frames) {
+      cv::Mat resized;
+      cv::resize(f, resized, in);
+      blobs.back().push_back(cv::dnn::blobFromImage(
+          resized, n.scale, cv::Size(), cv::Scalar(n.mean[0] / n.scale, n.mean[1] / n.scale, n.mean[2] / n.scale), n.swap_rb, false));
+    }
+    if (m.opt.onnx.empty()) {
+      peers.emplace_back(m.opt.darknet_weights.string(), m.opt.darknet_cfg.string());
+      peers.back().setInputParams(1 / 255.0, in, cv::Scalar(), /*swapRB=*/true, /*crop=*/false);
+      peers.back().setNmsAcrossClasses(false);
+    }
+  }
+  size_t peer_index = 0;
+  for (size_t k = 0; k < list.size(); ++k) {
+    const float conf = list[k].opt.conf_threshold;
+    t.push_back({list[k].label + ": vitrine Detector", [&, k](size_t i) { return static_cast<long>(ours[k].Detect(frames[i]).size()); }});
+    t.push_back({list[k].label + ": forward pass only", [&, k](size_t i) {
+                   std::vector<cv::Mat> outs;
+                   nets[k].setInput(blobs[k][i]);
+                   nets[k].forward(outs, nets[k].getUnconnectedOutLayersNames());
+                   return 0L;
+                 }});
+    if (list[k].opt.onnx.empty()) {
+      const size_t p = peer_index++;
+      t.push_back({list[k].label + ": cv::dnn::DetectionModel", [&, p, conf](size_t i) {
+                     std::vector<int> ids;
+                     std::vector<float> scores;
+                     std::vector<cv::Rect> boxes;
+                     peers[p].detect(frames[i], ids, scores, boxes, conf, 0.45f);
+                     return static_cast<long>(boxes.size());
+                   }});
+    }
+  }
+  for (auto& tm : t) tm.run(0);  // warm-up
+  for (int r = 0; r < rounds; ++r)
+    for (auto& tm : t) {
+      const double w0 = cv::getTickCount(), c0 = vitrine::ProcessCpuSeconds();
+      for (int i = 0; i < frames_per_round; ++i) tm.detections += tm.run((r * frames_per_round + i) % frames.size());
+      tm.wall += (cv::getTickCount() - w0) / cv::getTickFrequency();
+      tm.cpu += vitrine::ProcessCpuSeconds() - c0;
+      tm.frames += frames_per_round;
+    }
+  std::printf("Detection, end to end on 640x480 BGR frames, %d OpenCV thread(s), each model at its own score threshold\n", threads);
+  std::printf("Host: %s\n", host.c_str());
+  std::printf("%d alternating rounds x %d frames per pipeline (%zu distinct frames)\n", rounds, frames_per_round, frames.size());
+  std::printf("(wall counts waiting for a busy CPU; \"vs forward\" = the bare forward pass's wall / the pipeline's)\n\n");
+  std::printf("| %-46s | %8s | %7s | %8s | %8s | %10s |\n", "pipeline", "wall ms", "FPS", "CPU ms", "dets/frm", "vs forward");
+  std::printf("|%s|---------:|--------:|---------:|---------:|-----------:|\n", std::string(48, '-').c_str());
+  for (size_t i = 0; i < t.size(); ++i) {
+    const Timing& tm = t[i];
+    // The forward-only row of the same model.
+    const Timing* fwd = nullptr;
+    for (const auto& o : t)
+      if (o.name.find(": forward pass only") != std::string::npos &&
+          o.name.substr(0, o.name.find(':')) == tm.name.substr(0, tm.name.find(':')))
+        fwd = &o;
+    std::printf("| %-46s | %8.2f | %7.1f | %8.2f | %8.2f | %10.2f |\n", tm.name.c_str(), 1e3 * tm.wall / tm.frames,
+                tm.frames / tm.wall, 1e3 * tm.cpu / tm.frames, static_cast<double>(tm.detections) / tm.frames,
+                fwd ? (fwd->wall / fwd->frames) / (tm.wall / tm.frames) : 1.0);
   }
   return 0;
 }

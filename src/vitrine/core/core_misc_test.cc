@@ -8,6 +8,7 @@
 
 #include "vitrine/core/enum_names.h"
 #include "vitrine/core/error.h"
+#include "vitrine/core/host_info.h"
 #include "vitrine/core/parallel.h"
 #include "vitrine/core/progress.h"
 #include "vitrine/core/stereo_calibration.h"
@@ -348,3 +349,14 @@ TEST(EnumNames, ParseAndPrintFromOneTable) {
 
 }  // namespace
 }  // namespace vitrine
+
+TEST(HostInfo, NamesCpuThreadsAndLoad) {
+  const std::string h = vitrine::DescribeHost();
+  EXPECT_NE(h.find("hardware threads"), std::string::npos) << h;
+  EXPECT_NE(h.find("load average"), std::string::npos) << h;
+  EXPECT_EQ(h.find("unknown CPU"), std::string::npos) << h;  // Linux has /proc/cpuinfo
+  const double c0 = vitrine::ProcessCpuSeconds();
+  volatile double x = 0;
+  for (int i = 0; i < 20000000; ++i) x = x + i * 1e-9;
+  EXPECT_GT(vitrine::ProcessCpuSeconds(), c0);
+}

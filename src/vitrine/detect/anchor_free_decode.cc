@@ -87,7 +87,7 @@ std::vector<Candidate> DecodePicoDet(const std::vector<cv::Mat>& outs, cv::Size 
     for (int i = 0; i < n; ++i) {
       float score = 0;
       const int best = BestClass(cp + static_cast<size_t>(i) * nc, nc, &score);
-      if (best < 0 || !(score >= conf)) continue;
+      if (best < 0 || !(score >= conf) || !std::isfinite(score)) continue;
       const float* d = dp + static_cast<size_t>(i) * dist_ch;
       const float px = ((i % gw) + 0.5f) * s, py = ((i / gw) + 0.5f) * s;
       const float l = Integral(d, bins) * s, t = Integral(d + bins, bins) * s;
@@ -128,7 +128,7 @@ std::vector<Candidate> DecodeYoloX(const cv::Mat& out, cv::Size in, const std::v
       float cls = 0;
       const int best = BestClass(o + 5, nc, &cls);
       const float score = obj * cls;
-      if (best < 0 || !(score >= conf)) continue;
+      if (best < 0 || !(score >= conf) || !std::isfinite(score)) continue;
       const float cx = (o[0] + (i % gw)) * s, cy = (o[1] + (i / gw)) * s;
       const float w = std::exp(std::min(o[2], 20.f)) * s, h = std::exp(std::min(o[3], 20.f)) * s;
       if (!std::isfinite(cx + cy + w + h)) continue;

@@ -65,6 +65,7 @@ TEST(PicoDetDecode, OutputOrderDoesNotMatterAndNaNIsSkipped) {
   PicoHead h;
   h.outs[2].ptr<float>(0, 1)[0] = 0.8f;  // stride 32 (2 x 2 grid), cell 1
   h.outs[3].ptr<float>(0, 0)[1] = std::nanf("");
+  h.outs[0].ptr<float>(0, 5)[2] = INFINITY;  // found by fuzz/anchor_free_fuzz: an infinite score was kept
   std::vector<cv::Mat> shuffled{h.outs[7], h.outs[2], h.outs[5], h.outs[0], h.outs[3], h.outs[6], h.outs[1], h.outs[4]};
   auto a = DecodePicoDet(h.outs, h.input, h.strides, 7, 0.3f, kC, 1, 0);
   auto b = DecodePicoDet(shuffled, h.input, h.strides, 7, 0.3f, kC, 1, 0);

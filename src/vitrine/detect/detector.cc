@@ -135,6 +135,7 @@ struct Detector::Impl {
   std::vector<float> thresholds;  // per class index
   float candidate_conf = 0;       // lowest of them: what the decoders keep
   std::vector<int> strides;
+  cv::Mat blob_buffer;
 
   std::string ModelName() const {
     if (!opt.description.empty()) return opt.description.string();
@@ -242,10 +243,12 @@ struct Detector::Impl {
     }
   }
 
-  // Network input blob of resized views: (pixel * scale - mean) / std per channel.
-  cv::Mat MakeBlob(const std::vector<cv::Mat>& inputs) const {
+  // Network input blob of resized views: (pixel * scale - mean) / std per channel. Written into
+  // one buffer kept between calls (a fresh multi-MB blob per frame costs page faults).
+  const cv::Mat& MakeBlob(const std::vector<cv::Mat>& inputs) {
     const InputNormalisation& n = opt.normalisation;
-    cv::Mat blob = cv::dnn::blobFromImages(inputs, n.scale, cv::Size(), cv::Scalar(), n.swap_rb, /*crop=*/false);
+    cv::Mat& blob = blob_buffer;
+    cv::dnn::blobFromImages(inputs, blob, n.scale, cv::Size(), cv::Scalar(), n.swap_rb, /*crop=*/false);
     if (n.mean != std::array<double, 3>{0, 0, 0} || n.std != std::array<double, 3>{1, 1, 1}) {
       const size_t plane = static_cast<size_t>(input.width) * input.height;
       for (int b = 0; b < blob.size[0]; ++b)

@@ -69,18 +69,24 @@ class Reader {
     }
     return out;
   }
-  fs::path File(const fs::path& dir, const json& obj, const std::string& key, const std::string& field, bool required) const {
+  // A file the description names, relative to it (checked by RequireFiles once every field is read).
+  fs::path File(const fs::path& dir, const json& obj, const std::string& key, const std::string& field, bool required) {
     const std::string f = String(obj, key, field, required);
     if (f.empty()) return {};
-    const fs::path p = dir / f;
-    std::error_code ec;
-    if (!fs::is_regular_file(p, ec)) Fail(field, fmt::format("names {}, which is not a readable file", p.string()));
-    return p;
+    files_.emplace_back(field, dir / f);
+    return files_.back().second;
+  }
+  void RequireFiles() const {
+    for (const auto& [field, p] : files_) {
+      std::error_code ec;
+      if (!fs::is_regular_file(p, ec)) Fail(field, fmt::format("names {}, which is not a readable file", p.string()));
+    }
   }
 
  private:
   const json& j_;
   std::string name_;
+  std::vector<std::pair<std::string, fs::path>> files_;
 };
 
 int ParseInterpolation(const std::string& s, const Reader& r) {
@@ -117,7 +123,7 @@ DetectorOptions ParseModelDescription(const std::string& text, const fs::path& p
     throw InputError(name, fmt::format("not valid JSON ({})", e.what()));
   }
   if (!j.is_object()) throw InputError(name, "a model description must be a JSON object");
-  const Reader r(j, name);
+  Reader r(j, name);
   const fs::path dir = path.parent_path();
   DetectorOptions o;
   o.description = path;
@@ -183,13 +189,14 @@ DetectorOptions ParseModelDescription(const std::string& text, const fs::path& p
   o.names = r.File(dir, j, "names", "names", false);
   if (!classes.empty() && !o.names.empty()) r.Fail("names", "and \"classes\" cannot both be given");
   const int nc = r.Integer(j, "num_classes", "num_classes", 0, 1, 100000);
+  o.conf_threshold = static_cast<float>(r.Number(j, "score_threshold", "score_threshold", 0.25, 0, 1));
+  (void)r.String(j, "license", "license", false);
+  r.RequireFiles();
   if (nc > 0) {
     const size_t have = o.names.empty() ? 80 : ReadClassNames(o.names).size();
     if (static_cast<size_t>(nc) != have)
       r.Fail("num_classes", fmt::format("is {} but the class list has {}", nc, have));
   }
-  o.conf_threshold = static_cast<float>(r.Number(j, "score_threshold", "score_threshold", 0.25, 0, 1));
-  (void)r.String(j, "license", "license", false);
   return o;
 }
 
