@@ -138,6 +138,8 @@ std::vector<SweepCase> SweepCases() {
       {"detect", {".jpg", ".mp4"}, {"detect", "{IN}", "-o", "{OUT}/d.json"}},
       {"eval_detect", {".json"}, {"eval", "detect", "--gt", "{IN}", "--pred", "{IN}", "-o", "{OUT}/e.json"}},
       {"dataset_convert", {".json", ".xml"}, {"dataset", "convert", "{IN}", "{OUT}/c.json"}},
+      {"dataset_fuse", {".json"}, {"dataset", "fuse", "{IN}", "{IN}", "-o", "{OUT}/f.json"}},
+      {"detect_model", {".json"}, {"detect", "--model", "{IN}", "{IN}", "-o", "{OUT}/d.json"}},
       {"dataset_filter", {".json"}, {"dataset", "filter", "{IN}", "-o", "{OUT}/f.json", "--classes", "chair"}},
       {"survey_analyze", {".csv", ".yaml"}, {"survey", "analyze", "{IN}", "-g", "{IN}", "-o", "{OUT}/s"}},
       {"mapping_tum", {".txt"}, {"mapping", "tum", "{IN}", "-o", "{OUT}/m.csv"}},
