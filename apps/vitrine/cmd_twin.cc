@@ -332,11 +332,18 @@ void RegisterTwinRun(CLI::App& app) {
   cmd->add_option("--source", a->run.source, "synth | camera | camera:N | a video file | an image folder or glob")->required();
   cmd->add_option("--detector", a->run.detector, "auto | model | truth (truth: the synthetic office's exact boxes; auto: truth for synth, else model)")
       ->check(CLI::IsMember({"auto", "model", "truth"}))->capture_default_str();
-  cmd->add_option("--model", a->run.model_cfg, "Darknet .cfg (default: the shipped Yolo-Fastest 1.1)");
-  cmd->add_option("--weights", a->run.model_weights, "Darknet .weights (with --model)");
-  cmd->add_option("--onnx", a->run.model_onnx, "ONNX YOLO export");
+  cmd->add_option("--model", a->run.model,
+                  "Model description (model.json or its folder; default: the shipped YOLOX-Nano 640), or a Darknet .cfg");
+  cmd->add_option("--weights", a->run.model_weights, "Darknet .weights (with --model CFG)");
+  cmd->add_option("--onnx", a->run.model_onnx, "ONNX model (with the description beside it, else a YOLO export)");
   cmd->add_option("--input-size", a->run.input_size, "Network input side (default: the model's)");
-  cmd->add_option("--conf", a->run.conf, "Detection confidence threshold")->capture_default_str();
+  cmd->add_option("--conf", a->run.conf,
+                  "Score threshold for every class (default: the thresholds fitted for the model in the class config)");
+  cmd->add_option("--detect-every", a->run.schedule.detect_every, "Detect on frames 0, N, 2N, ... and track in between (with --detect-async: offer every n-th frame)")
+      ->capture_default_str();
+  cmd->add_flag("--detect-async", a->run.schedule.async, "Detector on its own thread, on the latest frame; the tracker carries boxes to every frame (live sources)");
+  cmd->add_option("--tracker", a->run.tracker, "lk (optical flow on points in each box) | none (frames without a detection update nothing)")
+      ->capture_default_str();
   cmd->add_option("--mapping", a->run.mapping, "Image -> floor model JSON (from `vitrine mapping fit`)");
   cmd->add_option("--plane-camera", a->run.plane_camera, "Camera w.r.t. the floor (JSON as for `vitrine yaw estimate`); synth has its own");
   cmd->add_option("--class-config", a->run.class_config, "Classes of interest, mobility and periods (YAML/JSON, e.g. data/detect/office_classes.yaml)");

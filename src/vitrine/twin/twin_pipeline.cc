@@ -85,6 +85,7 @@ std::string FloorMapper::Describe() const {
 
 void TwinPipelineOptions::Check() const {
   classes.Check();
+  schedule.Check();
   yaw.Check();
   ProblemList p("twin pipeline options");
   p.Require(min_score >= 0 && min_score <= 1, "min score in [0, 1]");
@@ -96,10 +97,31 @@ void TwinPipelineOptions::Check() const {
   p.ThrowIfAny();
 }
 
-TwinPipeline::TwinPipeline(detect::Detector* detector, FloorMapper mapper, TwinState& state, const TwinPipelineOptions& options)
-    : detector_(detector), mapper_(std::move(mapper)), state_(state), options_(options) {
-  options_.Check();
+namespace {
+
+std::unique_ptr<BoxDetector> BoxesFor(detect::Detector* detector, const TwinPipelineOptions& o) {
+  if (detector) return std::make_unique<ModelBoxDetector>(*detector, o.classes, o.min_score);
+  return std::make_unique<TruthBoxDetector>(o.classes);
 }
+
+std::vector<std::string> ClassNames(const detect::ClassConfig& c) {
+  std::vector<std::string> names;
+  for (const auto& k : c.classes) names.push_back(k.name);
+  return names;
+}
+
+}  // namespace
+
+TwinPipeline::TwinPipeline(detect::Detector* detector, FloorMapper mapper, TwinState& state, const TwinPipelineOptions& options)
+    : TwinPipeline((options.Check(), BoxesFor(detector, options)), std::move(mapper), state, options) {}
+
+TwinPipeline::TwinPipeline(std::unique_ptr<BoxDetector> boxes, FloorMapper mapper, TwinState& state, const TwinPipelineOptions& options)
+    : mapper_(std::move(mapper)), state_(state), options_(options) {
+  options_.Check();
+  scheduler_ = std::make_unique<BoxScheduler>(std::move(boxes), options_.schedule, ClassNames(options_.classes), state_.options().mobility);
+}
+
+TwinPipeline::~TwinPipeline() = default;
 
 FrameReport TwinPipeline::Process(const Frame& frame) {
   if (frame.image.empty()) throw InputError(frame.name, "empty frame");
@@ -107,48 +129,35 @@ FrameReport TwinPipeline::Process(const Frame& frame) {
   report.index = frame.index;
   report.time_s = frame.time_s;
 
-  // 1. Boxes with COCO class names.
-  struct Box {
-    cv::Rect2f box;
-    std::string cls;
-    float score;
-    int truth_id;
-  };
-  std::vector<Box> boxes;
-  auto t0 = std::chrono::steady_clock::now();
-  if (detector_) {
-    for (const auto& d : detector_->Detect(frame.image)) {
-      const detect::InterestClass* ic = options_.classes.Find(d.category_id);
-      if (ic && d.score >= options_.min_score) boxes.push_back({d.box, ic->name, d.score, 0});
-    }
-  } else {
-    if (frame.truth.empty() && frame.world.empty())
-      throw InputError(frame.name, "no detector and the frame carries no ground-truth boxes (only the synthetic source has them)");
-    for (const auto& b : frame.truth) {
-      const eval::CocoCategory* cat = detect::FindCocoCategory(b.object_class);
-      if (cat && options_.classes.Find(cat->id)) boxes.push_back({b.box, cat->name, 1.0f, b.item_id});
-    }
-  }
-  report.detect_ms = MsSince(t0);
+  // 1. Boxes with COCO class names: detected on this frame, arrived from the detector
+  // thread, or carried by the tracker (the schedule decides).
+  const ScheduledBoxes sched = scheduler_->Next(frame, state_);
+  report.detector_run = sched.detector_run;
+  report.detected_on = sched.detected_on;
+  report.detect_ms = sched.detect_ms;
+  report.track_ms = sched.track_ms;
 
-  // 2.-3. Yaw and floor position per box; yaw only for classes the schedule updates now
-  // (GrabCut is the costly part).
-  for (const Box& b : boxes) {
+  // 2.-3. Yaw and floor position per box; yaw only for fresh detections of classes the
+  // schedule updates now (GrabCut is the costly part).
+  for (const ScheduledBox& sb : sched.boxes) {
+    const DetectedBox& b = sb.box;
     if (b.box.width < options_.min_box_pixels || b.box.height < options_.min_box_pixels) continue;
-    const auto pit = options_.placements.find(b.cls);
+    const auto pit = options_.placements.find(b.object_class);
     const Placement placement = pit == options_.placements.end() ? Placement{} : pit->second;
     FrameObservation fo;
     fo.box = b.box;
     fo.score = b.score;
     fo.truth_id = b.truth_id;
-    fo.observation.object_class = b.cls;
+    fo.track_id = sb.track_id;
+    fo.detected = sb.detected;
+    fo.observation.object_class = b.object_class;
     fo.observation.confidence = b.score;
     auto t1 = std::chrono::steady_clock::now();
     fo.observation.position = mapper_.Map(b.box, placement);
     report.map_ms += MsSince(t1);
     if (!fo.observation.position.allFinite()) continue;  // above the horizon: not on the floor
-    const Mobility m = state_.options().mobility.MobilityOf(b.cls);
-    if (placement.estimate_yaw && state_.IsDue(m, frame.time_s)) {
+    const Mobility m = state_.options().mobility.MobilityOf(b.object_class);
+    if (placement.estimate_yaw && sb.detected && sched.covered[static_cast<int>(m)] && state_.IsDue(m, frame.time_s)) {
       auto t2 = std::chrono::steady_clock::now();
       // Rectify to the plane the object lies on (desk top), so its outline keeps its true shape.
       pose::PlaneCamera support;
@@ -174,7 +183,7 @@ FrameReport TwinPipeline::Process(const Frame& frame) {
   obs.reserve(report.observations.size());
   for (const auto& fo : report.observations) obs.push_back(fo.observation);
   std::vector<int> ids;
-  report.changes = state_.Update(obs, frame.time_s, &ids);
+  report.changes = state_.Update(obs, frame.time_s, &ids, &sched.covered);
   for (std::size_t i = 0; i < ids.size(); ++i) report.observations[i].twin_id = ids[i];
   report.update_ms = MsSince(t3);
   return report;

@@ -15,6 +15,7 @@
 #include "vitrine/detect/detector.h"
 #include "vitrine/mapping/mapping_model.h"
 #include "vitrine/pose/yaw_estimator.h"
+#include "vitrine/twin/box_scheduler.h"
 #include "vitrine/twin/frame_source.h"
 #include "vitrine/twin/twin_state.h"
 
@@ -61,6 +62,7 @@ struct TwinPipelineOptions {
   pose::YawOptions yaw;
   float min_score = 0.3f;
   int min_box_pixels = 8;   // boxes narrower or lower than this are dropped
+  DetectScheduleOptions schedule;  // detect every n-th frame / on a thread, track in between
   void Check() const;
 };
 
@@ -71,6 +73,8 @@ struct FrameObservation {
   bool yaw_ok = false;
   int truth_id = 0;  // synthetic source: the world item the box belongs to
   int twin_id = 0;   // the twin object this observation updated or created (0: its class was not due)
+  int track_id = 0;  // the box tracker's track (0: no tracker)
+  bool detected = true;  // from a detection applied on this frame (false: carried by the tracker)
 };
 
 struct FrameReport {
@@ -78,21 +82,28 @@ struct FrameReport {
   double time_s = 0;
   std::vector<FrameObservation> observations;
   std::vector<TwinChange> changes;
-  double detect_ms = 0, yaw_ms = 0, map_ms = 0, update_ms = 0;
+  bool detector_run = false;  // see ScheduledBoxes
+  int detected_on = -1;       // frame of the detection applied on this frame (-1: boxes carried or none)
+  double detect_ms = 0, track_ms = 0, yaw_ms = 0, map_ms = 0, update_ms = 0;
 };
 
 class TwinPipeline {
  public:
-  // `detector` may be null: frames must then carry ground-truth boxes (synthetic source).
+  // `detector` (borrowed, outliving the pipeline) may be null: frames must then carry
+  // ground-truth boxes (synthetic source).
   TwinPipeline(detect::Detector* detector, FloorMapper mapper, TwinState& state, const TwinPipelineOptions& options = {});
+  // Boxes from `boxes` (a model or the truth), scheduled by options.schedule.
+  TwinPipeline(std::unique_ptr<BoxDetector> boxes, FloorMapper mapper, TwinState& state, const TwinPipelineOptions& options = {});
+  ~TwinPipeline();
   FrameReport Process(const Frame& frame);
   const TwinPipelineOptions& options() const { return options_; }
+  const BoxScheduler& scheduler() const { return *scheduler_; }
 
  private:
-  detect::Detector* detector_;
   FloorMapper mapper_;
   TwinState& state_;
   TwinPipelineOptions options_;
+  std::unique_ptr<BoxScheduler> scheduler_;
 };
 
 // How well the twin matches the synthetic world: per class, each true item is paired

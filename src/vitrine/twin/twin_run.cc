@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <map>
@@ -11,12 +12,14 @@
 #include "vitrine/core/error.h"
 #include "vitrine/core/image_io.h"
 #include "vitrine/core/progress.h"
+#include "vitrine/detect/model_description.h"
 #include "vitrine/detect/models.h"
 #include "vitrine/eval/detection_coco.h"
 #include "vitrine/mapping/mapping_model.h"
 #include "vitrine/pose/plane_camera_io.h"
 #include "vitrine/twin/office_world.h"
 #include "vitrine/twin/twin_pipeline.h"
+#include "vitrine/twin/truth_stats.h"
 #include "vitrine/twin/twin_sink.h"
 
 namespace vitrine::twin {
@@ -25,8 +28,9 @@ void TwinRunOptions::Check() const {
   ProblemList problems("twin run options");
   problems.Require(!source.empty(), "a source is needed (synth, camera[:N], a video, or images)");
   problems.Require(detector == "auto" || detector == "model" || detector == "truth", "--detector must be auto, model or truth");
-  problems.Require(conf >= 0 && conf <= 1, fmt::format("--conf must be in [0, 1], got {}", conf));
+  if (conf) problems.Require(*conf >= 0 && *conf <= 1, fmt::format("--conf must be in [0, 1], got {}", *conf));
   problems.Require(input_size >= 0, fmt::format("--input-size must be >= 0, got {}", input_size));
+  problems.Require(tracker == "lk" || tracker == "none", fmt::format("--tracker must be lk or none, got '{}'", tracker));
   problems.Require(annotate_every >= 0, fmt::format("--annotate-every must be >= 0, got {}", annotate_every));
   problems.Require(video.stride >= 1, fmt::format("--stride must be >= 1, got {}", video.stride));
   problems.Require(video.max_frames >= 0, fmt::format("--max-frames must be >= 0, got {}", video.max_frames));
@@ -35,6 +39,7 @@ void TwinRunOptions::Check() const {
     for (const double p : *periods) problems.Require(std::isfinite(p) && p > 0, fmt::format("--periods must be > 0, got {}", p));
   }
   problems.ThrowIfAny();
+  schedule.Check();
 }
 
 TwinRunSummary RunTwin(const TwinRunOptions& options) {
@@ -45,29 +50,34 @@ TwinRunSummary RunTwin(const TwinRunOptions& options) {
   if (det_mode == "truth" && !synthetic) throw OptionsError("detector \"truth\" needs the synthetic source (only it has exact boxes)");
 
   TwinPipelineOptions po;
+  po.schedule = options.schedule;
+  po.schedule.track = options.tracker == "lk";
   TwinOptions to = options.twin;
-  if (!options.class_config.empty()) {
-    po.classes = detect::LoadClassConfig(options.class_config);
-    to.mobility = MobilityConfig::FromClassConfig(po.classes);
-  }
+  // The given class config, else the shipped one (the defaults plus the score thresholds fitted per model).
+  po.classes = detect::LoadClassConfigOrDefault(options.class_config);
+  if (!options.class_config.empty()) to.mobility = MobilityConfig::FromClassConfig(po.classes);
   if (options.periods) {
     for (int i = 0; i < 3; ++i) to.mobility.period_s[i] = (*options.periods)[i];
   }
-  std::unique_ptr<detect::Detector> detector;
+  std::unique_ptr<BoxDetector> boxes;
   if (det_mode == "model") {
-    detect::DetectorOptions d;
-    if (!options.model_onnx.empty()) {
-      d.onnx = options.model_onnx;
-    } else if (!options.model_cfg.empty() || !options.model_weights.empty()) {
-      d.darknet_cfg = options.model_cfg, d.darknet_weights = options.model_weights;
-    } else {
-      d = detect::DefaultModelOptions();
+    detect::DetectorOptions d = detect::ResolveModel(options.model, options.model_weights, options.model_onnx);
+    const cv::Size described = d.input_size;
+    if (options.input_size > 0) d.input_size = {options.input_size, options.input_size};
+    const std::vector<eval::CocoCategory> model_classes =
+        d.names.empty() ? eval::Coco80Categories() : detect::CategoriesForNames(detect::ReadClassNames(d.names));
+    if (options.conf) {
+      d.conf_threshold = *options.conf;
+    } else if (d.input_size == described || d.description.empty()) {
+      detect::ApplyFittedThresholds(d, po.classes, model_classes);  // thresholds belong to the model's own input size
     }
-    d.input_size = {options.input_size, options.input_size};
-    d.conf_threshold = options.conf;
-    d.keep_classes = po.classes.ClassIndices(eval::Coco80Categories());
-    po.min_score = options.conf;
-    detector = std::make_unique<detect::Detector>(d);
+    d.keep_classes = po.classes.ClassIndices(model_classes);
+    // Boxes below the detector's lowest per-class threshold never reach the twin; the detector applies the rest.
+    po.min_score = d.class_thresholds.empty() ? d.conf_threshold
+                                              : *std::min_element(d.class_thresholds.begin(), d.class_thresholds.end());
+    boxes = std::make_unique<ModelBoxDetector>(std::make_unique<detect::Detector>(d), po.classes, po.min_score);
+  } else {
+    boxes = std::make_unique<TruthBoxDetector>(po.classes);
   }
   std::optional<FloorMapper> mapper;
   if (!options.mapping.empty()) mapper.emplace(std::shared_ptr<const mapping::MappingModel>(mapping::LoadMappingModel(options.mapping)));
@@ -85,9 +95,11 @@ TwinRunSummary RunTwin(const TwinRunOptions& options) {
   TwinState state(to);
   JsonLinesSink sink;
   state.SetSink(&sink);
-  TwinPipeline pipeline(detector.get(), *mapper, state, po);
-  spdlog::info("twin run: {} | detector: {} | floor: {}", source->Describe(),
-               det_mode == "truth" ? "exact boxes from the renderer" : "model", mapper->Describe());
+  TwinPipeline pipeline(std::move(boxes), *mapper, state, po);
+  const std::string schedule = fmt::format("{} every {} frame(s), {}", po.schedule.async ? "detector thread offered" : "detect",
+                                           po.schedule.detect_every, po.schedule.track ? "optical-flow tracker between" : "no tracker");
+  spdlog::info("twin run: {} | detector: {} | {} | floor: {}", source->Describe(),
+               det_mode == "truth" ? "exact boxes from the renderer" : "model", schedule, mapper->Describe());
 
   const fs::path dir = options.output;
   if (!dir.empty()) {
@@ -97,7 +109,8 @@ TwinRunSummary RunTwin(const TwinRunOptions& options) {
   const std::size_t expected = synthetic ? static_cast<std::size_t>(options.synth.duration_s / options.synth.frame_interval_s) + 1 : 0;
   Progress progress("twin", expected);
   int frames = 0, observations = 0;
-  double detect_ms = 0, yaw_ms = 0, map_ms = 0, update_ms = 0, total_s = 0;
+  double detect_ms = 0, track_ms = 0, yaw_ms = 0, map_ms = 0, update_ms = 0, total_s = 0;
+  TruthTracking truth_tracking;
   std::map<std::string, int> changes;
   FrameReport last;
   cv::Mat last_image;
@@ -110,7 +123,12 @@ TwinRunSummary RunTwin(const TwinRunOptions& options) {
     total_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
     frames++;
     observations += static_cast<int>(r.observations.size());
-    detect_ms += r.detect_ms, yaw_ms += r.yaw_ms, map_ms += r.map_ms, update_ms += r.update_ms;
+    if (r.detected_on >= 0 || !po.schedule.async) detect_ms += r.detect_ms;  // async: the worker's time per applied result
+    track_ms += r.track_ms, yaw_ms += r.yaw_ms, map_ms += r.map_ms, update_ms += r.update_ms;
+    if (synthetic) {
+      AssignTruthByIou(r.observations, frame->truth);
+      truth_tracking.Add(r, *frame, state);
+    }
     for (const auto& c : r.changes) changes[fmt::format("{}:{}", ChangeKindName(c.kind), MobilityName(c.object.mobility))]++;
     if (!dir.empty() && options.annotate_every > 0 && frame->index % options.annotate_every == 0)
       WriteImage(dir / "frames" / fmt::format("frame_{:06d}.jpg", frame->index), DrawTwinFrame(frame->image, r, state));
@@ -122,9 +140,16 @@ TwinRunSummary RunTwin(const TwinRunOptions& options) {
   progress.Finish();
   if (frames == 0) throw InputError(options.source, "no frames");
 
-  std::string text = fmt::format("{} frames, {} observations, {} changes published; per frame: perception + update {:.1f} ms "
-                                 "(detect {:.1f}, yaw {:.1f}, map {:.2f}, update {:.2f})\n\n",
-                                 frames, observations, sink.count(), 1000 * total_s / frames, detect_ms / frames, yaw_ms / frames, map_ms / frames, update_ms / frames);
+  const BoxScheduler& sched = pipeline.scheduler();
+  const double fps = total_s > 0 ? frames / total_s : 0;
+  std::string text = fmt::format("{} frames, {} observations, {} changes published; per frame: perception + update {:.1f} ms = {:.1f} FPS "
+                                 "({}detect {:.1f}, track {:.2f}, yaw {:.1f}, map {:.2f}, update {:.2f})\n",
+                                 frames, observations, sink.count(), 1000 * total_s / frames, fps, po.schedule.async ? "on this thread; " : "",
+                                 po.schedule.async ? 0.0 : detect_ms / frames, track_ms / frames, yaw_ms / frames, map_ms / frames, update_ms / frames);
+  text += fmt::format("Schedule: {}; detector {} {} times, {} detections applied", schedule, po.schedule.async ? "offered a frame" : "ran",
+                      sched.detector_runs(), sched.detections_applied());
+  if (po.schedule.async && sched.detections_applied() > 0) text += fmt::format(" ({:.1f} ms each on the detector thread)", detect_ms / sched.detections_applied());
+  text += "\n\n";
   text += "| mobility | period [s] | added | moved | removed |\n|---|---:|---:|---:|---:|\n";
   for (Mobility m : {Mobility::kMovable, Mobility::kPartiallyMovable, Mobility::kImmovable}) {
     auto get = [&](const char* kind) {
@@ -133,8 +158,12 @@ TwinRunSummary RunTwin(const TwinRunOptions& options) {
     };
     text += fmt::format("| {} | {:g} | {} | {} | {} |\n", MobilityName(m), to.mobility.Period(m), get("added"), get("moved"), get("removed"));
   }
-  if (synthetic) text += "\nTwin vs. the simulated office at the last frame:\n\n" + FormatAccuracyTable(EvaluateAgainstWorld(state, last_world));
-  TwinRunSummary summary{frames, observations, sink.count(), text};
+  if (synthetic) {
+    text += "\nTwin vs. the simulated office at the last frame:\n\n" + FormatAccuracyTable(EvaluateAgainstWorld(state, last_world));
+    text += "\nOver the run (observations paired with items by IoU with the exact boxes; error of the twin object while observed):\n\n" +
+            FormatTruthTrackingTable(truth_tracking.Rows());
+  }
+  TwinRunSummary summary{frames, observations, sink.count(), sched.detector_runs(), sched.detections_applied(), fps, truth_tracking.total_switches(), text};
   if (dir.empty()) return summary;
   sink.Write(dir / "changes.jsonl");
   WriteFileAtomically(dir / "twin.json", state.ToJson() + "\n");

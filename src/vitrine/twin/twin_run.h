@@ -7,6 +7,7 @@
 #include <string>
 
 #include "vitrine/core/file_util.h"
+#include "vitrine/twin/box_scheduler.h"
 #include "vitrine/twin/frame_source.h"
 #include "vitrine/twin/twin_state.h"
 
@@ -19,9 +20,15 @@ struct TwinRunOptions {
   // auto | model | truth (truth: the synthetic office's exact boxes; auto: truth for synth, else model).
   std::string detector = "auto";
   // The model (empty: the shipped Yolo-Fastest): Darknet cfg + weights, or an ONNX YOLO export.
-  std::string model_cfg, model_weights, model_onnx;
+  // The model (detect::ResolveModel): a description or a Darknet cfg (+ weights), or an ONNX file; empty: the
+  // shipped default.
+  std::string model, model_weights, model_onnx;
   int input_size = 0;  // network input side (0: the model's)
-  float conf = 0.25f;
+  // Score threshold for every class; unset: the thresholds fitted for the model in the class config, else the model's.
+  std::optional<float> conf;
+  // When to detect (--detect-every N, --detect-async) and what carries boxes in between.
+  DetectScheduleOptions schedule;
+  std::string tracker = "lk";  // lk (optical flow) | none
   // How image points map to the floor (one of them, unless the source knows its camera).
   std::string mapping;       // a mapping model JSON (`vitrine mapping fit`)
   std::string plane_camera;  // the camera w.r.t. the floor (JSON, pose/plane_camera_io.h)
@@ -36,6 +43,9 @@ struct TwinRunOptions {
 struct TwinRunSummary {
   int frames = 0, observations = 0;
   int changes_published = 0;
+  int detector_runs = 0, detections_applied = 0;
+  double fps = 0;             // frames / time in the loop (perception + update; the source not counted)
+  int identity_switches = 0;  // synth: over all items (truth_stats.h)
   std::string text;  // timings, changes per mobility class (and accuracy for synth), as Markdown
 };
 

@@ -46,6 +46,26 @@ TEST(RunTwin, SyntheticOfficeWritesTheTwinAndItsReports) {
   EXPECT_EQ(std::string(std::istreambuf_iterator<char>(first), {}), std::string(std::istreambuf_iterator<char>(second), {}));
 }
 
+TEST(RunTwin, EveryNthFrameWithTheTrackerIsReproducible) {
+  TwinRunOptions o = SmallSyntheticRun({});
+  o.synth.duration_s = 1;
+  o.synth.frame_interval_s = 0.1;  // 11 frames
+  o.annotate_every = 0;
+  o.schedule.detect_every = 4;
+  const TwinRunSummary a = RunTwin(o), b = RunTwin(o);
+  EXPECT_EQ(a.frames, 11);
+  EXPECT_EQ(a.detector_runs, 3);  // frames 0, 4, 8
+  EXPECT_EQ(a.detections_applied, 3);
+  EXPECT_GT(a.observations, 11 * 8);  // the tracker carries the boxes to every frame
+  EXPECT_EQ(a.observations, b.observations);
+  EXPECT_EQ(a.changes_published, b.changes_published);
+  EXPECT_EQ(a.identity_switches, b.identity_switches);
+  EXPECT_NE(a.text.find("identity switches"), std::string::npos);
+  o.tracker = "none";
+  const TwinRunSummary c = RunTwin(o);
+  EXPECT_LT(c.observations, a.observations / 2);  // only the detection frames
+}
+
 TEST(RunTwin, BadOptionsAndSourcesAreClearErrors) {
   TwinRunOptions o = SmallSyntheticRun({});
   o.detector = "oracle";

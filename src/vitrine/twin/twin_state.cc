@@ -171,7 +171,8 @@ void TwinState::UpdateStatistics(double dt) {
   }
 }
 
-std::vector<TwinChange> TwinState::Update(const std::vector<Observation>& observations, double t, std::vector<int>* object_ids) {
+std::vector<TwinChange> TwinState::Update(const std::vector<Observation>& observations, double t, std::vector<int>* object_ids,
+                                          const std::array<bool, 3>* observed) {
   if (object_ids) object_ids->assign(observations.size(), 0);
   if (!std::isfinite(t)) throw std::invalid_argument("TwinState::Update: time must be finite");
   if (has_frame_ && t < last_frame_) throw std::invalid_argument(fmt::format("TwinState::Update: time went back ({} < {})", t, last_frame_));
@@ -182,8 +183,8 @@ std::vector<TwinChange> TwinState::Update(const std::vector<Observation>& observ
 
   std::vector<TwinChange> changes;
   for (Mobility m : {Mobility::kMovable, Mobility::kPartiallyMovable, Mobility::kImmovable}) {
-    if (!IsDue(m, t)) continue;
     const int mi = static_cast<int>(m);
+    if (!IsDue(m, t) || (observed && !(*observed)[mi])) continue;
     last_update_[mi] = t;
     updated_[mi] = true;
     std::vector<int> obs;

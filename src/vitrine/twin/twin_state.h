@@ -5,6 +5,7 @@
 // occupancy and asset-use statistics over time. Time is passed in (seconds),
 // so a fake clock drives it in tests and replays.
 #include <Eigen/Core>
+#include <array>
 #include <limits>
 #include <map>
 #include <optional>
@@ -125,7 +126,11 @@ class TwinState {
   // due time. Returns the changes, which are also published to the sink if one is set.
   // `object_ids` (optional) receives, per observation, the id of the twin object it
   // updated or created, or 0 when it was ignored (its class not due, no position).
-  std::vector<TwinChange> Update(const std::vector<Observation>& observations, double t, std::vector<int>* object_ids = nullptr);
+  // `observed` (optional): the mobility classes these observations stand for, indexed by
+  // Mobility (null: all); a due class that is not observed is left alone and stays due
+  // (a frame whose boxes were carried by a tracker says nothing new about desks).
+  std::vector<TwinChange> Update(const std::vector<Observation>& observations, double t, std::vector<int>* object_ids = nullptr,
+                                 const std::array<bool, 3>* observed = nullptr);
 
   // True when mobility class `m` would be updated by a frame at time `t`.
   bool IsDue(Mobility m, double t) const;

@@ -242,3 +242,26 @@ TEST(MobilitySchedule, DefaultsAndYamlComeFromTheDetectorClassConfig) {
 
 }  // namespace
 }  // namespace vitrine::twin
+
+namespace vitrine::twin {
+namespace {
+
+TEST(TwinState, ClassesNotObservedOnAFrameStayDue) {
+  TwinState s;  // movable every frame, partially movable every 300 s, immovable every 24 h
+  const std::array<bool, 3> movable_only{true, false, false}, all{true, true, true};
+  // A tracked frame: only the people are current; the desk waits for a detection.
+  s.Update({Obs("person", 1, 1), Obs("dining table", 3, 3)}, 0, nullptr, &movable_only);
+  ASSERT_EQ(s.objects().size(), 1u);
+  EXPECT_EQ(s.objects()[0].object_class, "person");
+  EXPECT_TRUE(s.IsDue(Mobility::kImmovable, 0.1));
+  EXPECT_TRUE(s.IsDue(Mobility::kPartiallyMovable, 0.1));
+  std::vector<int> ids;
+  s.Update({Obs("person", 1.1, 1), Obs("dining table", 3, 3)}, 0.1, &ids, &all);
+  EXPECT_EQ(s.objects().size(), 2u);
+  EXPECT_NE(ids[1], 0);
+  EXPECT_FALSE(s.IsDue(Mobility::kImmovable, 0.2));
+  EXPECT_FALSE(s.IsDue(Mobility::kPartiallyMovable, 0.2));  // updated (with no keyboards) at 0.1 s
+}
+
+}  // namespace
+}  // namespace vitrine::twin
