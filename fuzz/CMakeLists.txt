@@ -36,6 +36,7 @@ vitrine_add_fuzzer(stereo_params vitrine_stereo)
 vitrine_add_fuzzer(correspondence vitrine_mapping)
 vitrine_add_fuzzer(mapping_model vitrine_mapping)
 vitrine_add_fuzzer(plane_camera vitrine_pose)
+vitrine_add_fuzzer(ws_message vitrine_server)
 
 get_property(fuzzers GLOBAL PROPERTY VITRINE_FUZZERS)
 add_custom_target(fuzzers DEPENDS ${fuzzers})

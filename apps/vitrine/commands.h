@@ -65,5 +65,6 @@ void RegisterEvalStereoCommand(CLI::App& app);  // eval stereo
 void RegisterDetectCommands(CLI::App& app);     // detect, eval detect, dataset convert|filter
 void RegisterRenderCommand(CLI::App& app);      // render (pictures of clouds and meshes)
 void RegisterEvalTrajCommand(CLI::App& app);    // eval traj (ATE / RPE as evo)
+void RegisterServeCommand(CLI::App& app);       // serve (museum + twin server)
 
 }  // namespace vitrine::app

@@ -48,7 +48,11 @@ std::string HashFile(const fs::path& p) {
 
 }  // namespace
 
-RunResult RunVitrine(const std::vector<std::string>& args, double timeout_s, std::size_t mem_mb) {
+namespace {
+
+// RunVitrine's body; `ready` / `while_running` as RunVitrineService (empty: none).
+RunResult Run(const std::vector<std::string>& args, double timeout_s, std::size_t mem_mb, const std::string& ready,
+              const std::function<void(const std::string&)>& while_running) {
   RunResult r;
   r.command = "vitrine";
   for (const auto& a : args) r.command += " " + Quote(a);
@@ -88,6 +92,7 @@ RunResult RunVitrine(const std::vector<std::string>& args, double timeout_s, std
   close(err_pipe[1]);
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
   pollfd fds[2] = {{out_pipe[0], POLLIN, 0}, {err_pipe[0], POLLIN, 0}};
+  bool ready_seen = false;
   int open_fds = 2;
   char buf[8192];
   while (open_fds > 0) {
@@ -108,6 +113,11 @@ RunResult RunVitrine(const std::vector<std::string>& args, double timeout_s, std
         --open_fds;
       } else {
         (k == 0 ? r.out : r.err).append(buf, static_cast<std::size_t>(n));
+        if (k == 0 && !ready_seen && !ready.empty() && while_running && r.out.find(ready) != std::string::npos) {
+          while_running(r.out);
+          kill(pid, SIGTERM);
+          ready_seen = true;
+        }
       }
     }
   }
@@ -119,7 +129,19 @@ RunResult RunVitrine(const std::vector<std::string>& args, double timeout_s, std
     if (WIFSIGNALED(status)) r.signal = WTERMSIG(status);
     if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
   }
+  if (!ready.empty() && !ready_seen && !r.timed_out) r.err += "\n[cli test: \"" + ready + "\" never appeared on stdout]";
   return r;
+}
+
+}  // namespace
+
+RunResult RunVitrine(const std::vector<std::string>& args, double timeout_s, std::size_t mem_mb) {
+  return Run(args, timeout_s, mem_mb, "", {});
+}
+
+RunResult RunVitrineService(const std::vector<std::string>& args, const std::string& ready,
+                            const std::function<void(const std::string& out)>& while_running, double timeout_s) {
+  return Run(args, timeout_s, 4096, ready, while_running);
 }
 
 DirSnapshot::DirSnapshot(const fs::path& dir) : dir_(dir) {

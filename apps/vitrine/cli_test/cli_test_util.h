@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -25,6 +26,12 @@ struct RunResult {
 // space is limited to mem_mb (not under AddressSanitizer, which reserves far more), and it is killed
 // after timeout_s of wall time.
 RunResult RunVitrine(const std::vector<std::string>& args, double timeout_s = 60, std::size_t mem_mb = 4096);
+
+// For a command that runs until stopped (`vitrine serve`): once its standard output contains `ready`,
+// calls `while_running(output so far)` (the test talks to it), then sends SIGTERM and returns how it
+// ended. A command that never prints `ready` is killed after timeout_s (timed_out).
+RunResult RunVitrineService(const std::vector<std::string>& args, const std::string& ready,
+                            const std::function<void(const std::string& out)>& while_running, double timeout_s = 60);
 
 // Every regular file under `dir` with its size and content hash.
 class DirSnapshot {
