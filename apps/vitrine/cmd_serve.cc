@@ -24,7 +24,11 @@ void RegisterServeCommand(CLI::App& app) {
   cmd->add_option("--threads", options->threads, "Network threads")->capture_default_str();
   cmd->add_flag("--init-admin", options->init_admin,
                 "On a new store: create the user 'admin' and print its one-time password");
-  cmd->add_option("--twin-source", options->twin_source, "Run a twin inside the server: synth (the simulated office)");
+  cmd->add_option("--twin-source", options->twin_source,
+                  "Run a twin inside the server: synth (the simulated office), a video file, camera[:N] or images");
+  cmd->add_option("--twin-plane-camera", options->twin_plane_camera, "Twin camera w.r.t. the floor (JSON; not for synth)");
+  cmd->add_option("--twin-mapping", options->twin_mapping, "Twin image->floor mapping model (JSON; not for synth)");
+  cmd->add_option("--twin-class-config", options->twin_class_config, "Twin classes, mobility, thresholds (YAML/JSON)");
   cmd->add_option("--twin-speed", options->twin_speed, "Simulated seconds per second (synth)")->capture_default_str();
   cmd->add_option("--max-upload-mb", options->max_upload_mb, "Largest asset upload (MiB)")->capture_default_str();
   cmd->callback([options, content, store] {

@@ -21,6 +21,7 @@
 #include "vitrine/server/store_sink.h"
 #include "vitrine/server/twin_stream.h"
 #include "vitrine/twin/office_simulation.h"
+#include "vitrine/twin/twin_run.h"
 
 namespace vitrine::server {
 namespace {
@@ -69,7 +70,8 @@ void ServeOptions::Check() const {
   p.Require(!content.empty(), "--content is required");
   p.Require(port >= 0 && port <= 65535, "--port must be 0-65535");
   p.Require(threads >= 1 && threads <= 64, "--threads must be 1-64");
-  p.Require(twin_source.empty() || twin_source == "synth", "--twin-source must be synth (video and camera sources: not yet)");
+  p.Require(twin_source.empty() || twin_source == "synth" || !twin_plane_camera.empty() || !twin_mapping.empty(),
+            "--twin-source other than synth needs --twin-plane-camera or --twin-mapping (how image points map to the floor)");
   p.Require(std::isfinite(twin_speed) && twin_speed > 0 && twin_speed <= 1000, "--twin-speed must be in (0, 1000]");
   p.Require(std::isfinite(max_upload_mb) && max_upload_mb >= 0.01 && max_upload_mb <= 4096, "--max-upload-mb must be 0.01-4096");
   p.ThrowIfAny();
@@ -133,7 +135,33 @@ void RunServer(const ServeOptions& options, const ServeCallbacks& callbacks) {
   std::unique_ptr<StoreSink> sink;
   std::unique_ptr<PacingSink> pacing;
   std::thread twin_thread;
-  if (options.twin_source == "synth") {
+  std::atomic<bool> stopping{false};
+  if (!options.twin_source.empty() && options.twin_source != "synth") {
+    // The full twin loop on a real source. Its options are checked here (a bad flag is refused before the
+    // server reports ready); a source or model that fails once running is logged and the server goes on.
+    sink = std::make_unique<StoreSink>(store, hub, options.twin_source, UnixNow());
+    twin::TwinRunOptions run;
+    run.source = options.twin_source;
+    run.detector = "model";
+    run.plane_camera = options.twin_plane_camera.string();
+    run.mapping = options.twin_mapping.string();
+    run.class_config = options.twin_class_config.string();
+    // A live camera: the detector on its own thread, boxes tracked in between (video rate). Files are read
+    // as fast as they are processed, so they detect on every frame (an unpaced file would end before
+    // the first threaded result came back).
+    run.schedule.async = options.twin_source.rfind("camera", 0) == 0;
+    run.publish = sink.get();
+    run.should_stop = [&stopping] { return stopping.load(); };
+    run.Check();
+    twin_thread = std::thread([run] {
+      try {
+        twin::RunTwin(run);
+        spdlog::info("twin source {} ended", run.source);
+      } catch (const std::exception& e) {
+        spdlog::error("twin loop stopped: {}", e.what());
+      }
+    });
+  } else if (options.twin_source == "synth") {
     sink = std::make_unique<StoreSink>(store, hub, "synth", UnixNow());
     pacing = std::make_unique<PacingSink>(*sink, options.twin_speed);
     twin_thread = std::thread([&pacing] {
@@ -157,6 +185,7 @@ void RunServer(const ServeOptions& options, const ServeCallbacks& callbacks) {
   sigwait(&signals, &signal_number);
   spdlog::info("signal {}: stopping", signal_number);
   if (pacing) pacing->Stop();
+  stopping = true;
   if (twin_thread.joinable()) twin_thread.join();
   server.Stop();
 }

@@ -14,7 +14,12 @@ struct ServeOptions {
   int port = 8080;
   int threads = 2;
   bool init_admin = false;  // --init-admin: on a new store, create "admin" and print its one-time password
-  std::string twin_source;  // --twin-source: "" (none) | synth
+  // --twin-source: "" (none) | synth (the simulated office, cheap: no rendering) | a video file | camera[:N] |
+  // an image folder or glob: the full twin loop (detector, tracker, floor mapping) in a thread.
+  std::string twin_source;
+  std::filesystem::path twin_plane_camera;  // --twin-plane-camera: the camera w.r.t. the floor (JSON)
+  std::filesystem::path twin_mapping;       // --twin-mapping: a fitted image->floor mapping model (JSON)
+  std::filesystem::path twin_class_config;  // --twin-class-config (default: the shipped classes and thresholds)
   double twin_speed = 1.0;  // --twin-speed: simulated seconds per wall second (synth)
   double max_upload_mb = 256;
   void Check() const;  // OptionsError naming the flag

@@ -93,7 +93,24 @@ TwinRunSummary RunTwin(const TwinRunOptions& options) {
   to.grid_cols = static_cast<int>(std::ceil((hi.x() - lo.x()) / to.grid_cell));
   to.grid_rows = static_cast<int>(std::ceil((hi.y() - lo.y()) / to.grid_cell));
   TwinState state(to);
-  JsonLinesSink sink;
+  // Changes go to the JSON lines log (kept only when there is an output folder) and to `publish`.
+  class RunSink final : public TwinSink {
+   public:
+    RunSink(bool keep, TwinSink* next) : keep_(keep), next_(next) {}
+    void Publish(const std::vector<TwinChange>& changes, double time) override {
+      count_ += static_cast<int>(changes.size());
+      if (keep_) log_.Publish(changes, time);
+      if (next_) next_->Publish(changes, time);
+    }
+    int count() const { return count_; }
+    void Write(const fs::path& path) const { log_.Write(path); }
+
+   private:
+    bool keep_;
+    TwinSink* next_;
+    JsonLinesSink log_;
+    int count_ = 0;
+  } sink(!options.output.empty(), options.publish);
   state.SetSink(&sink);
   TwinPipeline pipeline(std::move(boxes), *mapper, state, po);
   const std::string schedule = fmt::format("{} every {} frame(s), {}", po.schedule.async ? "detector thread offered" : "detect",
@@ -115,7 +132,7 @@ TwinRunSummary RunTwin(const TwinRunOptions& options) {
   FrameReport last;
   cv::Mat last_image;
   std::vector<WorldItem> last_world;
-  while (true) {
+  while (!(options.should_stop && options.should_stop())) {
     std::optional<Frame> frame = source->Next();
     if (!frame) break;
     const auto t1 = std::chrono::steady_clock::now();

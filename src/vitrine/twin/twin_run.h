@@ -3,6 +3,7 @@
 // hosting a live twin will run): frames from a source -> detections -> yaw -> floor
 // positions -> TwinState, with the published changes, a summary and the output files.
 #include <array>
+#include <functional>
 #include <optional>
 #include <string>
 
@@ -36,7 +37,11 @@ struct TwinRunOptions {
   std::optional<std::array<double, 3>> periods;  // movable, partially movable, immovable (s)
   TwinOptions twin;
   int annotate_every = 0;  // write every n-th annotated frame to output/frames/ (0: none)
-  fs::path output;         // folder for the files (empty: none)
+  fs::path output;         // folder for the files (empty: none; changes are then not kept in memory)
+  // Also receives every change as it happens (e.g. the server's store + stream sink); not owned.
+  TwinSink* publish = nullptr;
+  // Checked before each frame: true ends the run early (a server stopping). Empty: run to the source's end.
+  std::function<bool()> should_stop;
   void Check() const;
 };
 

@@ -66,6 +66,29 @@ TEST(RunTwin, EveryNthFrameWithTheTrackerIsReproducible) {
   EXPECT_LT(c.observations, a.observations / 2);  // only the detection frames
 }
 
+TEST(RunTwin, PublishesEveryChangeAndStopsWhenAsked) {
+  // A server runs the loop without an output folder: changes reach its sink and are not kept, and
+  // the run ends when the server stops.
+  struct Counting final : TwinSink {
+    int changes = 0, batches = 0;
+    void Publish(const std::vector<TwinChange>& c, double) override { changes += static_cast<int>(c.size()), batches++; }
+  } sink;
+  TwinRunOptions o = SmallSyntheticRun("");
+  o.output.clear();
+  o.publish = &sink;
+  const TwinRunSummary all = RunTwin(o);
+  EXPECT_GT(sink.changes, 0);
+  EXPECT_EQ(sink.changes, all.changes_published);
+  int checks = 0;
+  o.should_stop = [&checks] { return ++checks > 2; };
+  Counting second;
+  o.publish = &second;
+  const TwinRunSummary stopped = RunTwin(o);
+  EXPECT_EQ(stopped.frames, 2);
+  EXPECT_LT(stopped.frames, all.frames);
+  EXPECT_EQ(second.changes, stopped.changes_published);
+}
+
 TEST(RunTwin, BadOptionsAndSourcesAreClearErrors) {
   TwinRunOptions o = SmallSyntheticRun({});
   o.detector = "oracle";
