@@ -177,6 +177,7 @@ double Percentile(std::vector<double>& v, double p) {
 
 struct RunConfig {
   int clients = 100, objects = 200, warmup_ticks = 10, ticks = 50;
+  size_t client_buffer = vitrine::server::StreamOptions{}.client_buffer;
   double hz = 10;
 };
 
@@ -397,7 +398,9 @@ struct ClientPool {
 
 Row RunVitrine(const RunConfig& rc, int server_threads) {
   Row row{"vitrine", rc.clients};
-  auto hub = std::make_shared<StreamHub>();
+  vitrine::server::StreamOptions so;
+  so.client_buffer = rc.client_buffer;
+  auto hub = std::make_shared<StreamHub>(so);
   Recorder rec(static_cast<size_t>(rc.warmup_ticks + rc.ticks) + 2);
   net::io_context server_ioc(server_threads);
   auto server_guard = net::make_work_guard(server_ioc);
@@ -636,6 +639,8 @@ int main(int argc, char** argv) {
   app.add_option("--hz", rc.hz, "Ticks per second")->capture_default_str();
   app.add_option("--seconds", seconds, "Measured seconds per run")->capture_default_str();
   app.add_option("--warmup", warmup, "Unmeasured seconds before")->capture_default_str();
+  app.add_option("--client-buffer", rc.client_buffer, "vitrine: messages buffered per client before coalescing")
+      ->capture_default_str();
   app.add_option("--rounds", rounds, "Alternating rounds per client count")->capture_default_str();
   app.add_option("--server-threads", server_threads, "vitrine server io threads (mosquitto has one)")->capture_default_str();
   app.add_option("--mosquitto", mosquitto_bin, "mosquitto binary")->capture_default_str();
@@ -652,12 +657,12 @@ int main(int argc, char** argv) {
 
   std::printf("# %s\n", host.c_str());
   std::printf("# %d objects at %.0f Hz, %.1f s measured after %.1f s warm-up, %d alternating rounds; latency = ingest "
-              "(Publish) -> client receipt. vitrine: StreamHub + ws_session on %d server io thread(s). mosq-ws: "
+              "(Publish) -> client receipt. vitrine: StreamHub + ws_session on %d server io thread(s), client buffer %zu. mosq-ws: "
               "%s, 1 process, its websockets listener, the same Beast clients speaking MQTT 3.1.1 (QoS 0). "
               "mosq-tcp: libmosquitto clients over plain MQTT. Clients: 1 io thread in this process. CPU s = this "
               "process (clients, publisher, vitrine server); srv = server thread or mosquitto process; cli = client "
               "thread\n",
-              rc.objects, rc.hz, seconds, warmup, rounds, server_threads, mosquitto_bin.c_str());
+              rc.objects, rc.hz, seconds, warmup, rounds, server_threads, rc.client_buffer, mosquitto_bin.c_str());
   std::printf("| system    | client | p50 ms  | p99 ms  | max ms  | delivered / expected  | dropped  | coalesced | wall  | CPU s  | srv s  | cli s  | note\n");
   std::printf("|-----------|--------|---------|---------|---------|-----------------------|----------|-----------|-------|--------|--------|--------|\n");
   std::vector<std::string> summary;
@@ -685,8 +690,11 @@ int main(int argc, char** argv) {
       }
     }
     auto median = [](std::vector<double> v) {
+      std::sort(v.begin(), v.end());
+      const size_t h = v.size() / 2;
+      const double m = v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
       char buf[32];
-      std::snprintf(buf, sizeof buf, "%.2f", Percentile(v, 0.5));
+      std::snprintf(buf, sizeof buf, "%.2f", m);
       return std::string(buf) + " (median of " + std::to_string(v.size()) + ")";
     };
     std::string line = "# " + std::to_string(n) + " clients:";
