@@ -12,12 +12,6 @@ namespace vitrine::detect {
 
 namespace {
 
-std::string Shape(const cv::Mat& m) {
-  std::string s = "[";
-  for (int i = 0; i < m.dims; ++i) s += (i ? ", " : "") + std::to_string(m.size[i]);
-  return s + "]";
-}
-
 int CeilDiv(int a, int b) { return (a + b - 1) / b; }
 
 // Best class of a score row; NaN scores never win.
@@ -77,7 +71,7 @@ std::vector<Candidate> DecodePicoDet(const std::vector<cv::Mat>& outs, cv::Size 
     }
     if (!cls || !dist) {
       std::string shapes;
-      for (const cv::Mat& m : outs) shapes += (shapes.empty() ? "" : " ") + Shape(m);
+      for (const cv::Mat& m : outs) shapes += (shapes.empty() ? "" : " ") + TensorShape(m);
       throw InputError(what, fmt::format("outputs {} do not fit a PicoDet head at input {}x{}: stride {} needs [{}, {}, {}] "
                                          "class scores and [{}, {}, {}] distances",
                                          shapes, in.width, in.height, s, batch_size, n, nc, batch_size, n, dist_ch));
@@ -114,7 +108,7 @@ std::vector<Candidate> DecodeYoloX(const cv::Mat& out, cv::Size in, const std::v
   if (out.dims != 3 || out.size[0] != batch_size || out.size[1] != total || out.size[2] != 5 + nc)
     throw InputError(what, fmt::format("output {} does not fit a YOLOX head at input {}x{}: expected [{}, {}, {}] "
                                        "(strides {}, {} classes)",
-                                       Shape(out), in.width, in.height, batch_size, total, 5 + nc, fmt::join(strides, ","), nc));
+                                       TensorShape(out), in.width, in.height, batch_size, total, 5 + nc, fmt::join(strides, ","), nc));
   const int cols = 5 + nc;
   const float* base = out.ptr<float>() + static_cast<size_t>(bi) * total * cols;
   std::vector<Candidate> cands;

@@ -15,12 +15,6 @@ namespace vitrine::detect {
 
 namespace {
 
-std::string ShapeString(const cv::Mat& m) {
-  std::string s = "[";
-  for (int i = 0; i < m.dims; ++i) s += (i ? ", " : "") + std::to_string(m.size[i]);
-  return s + "]";
-}
-
 // Trims spaces and tabs at both ends.
 std::string Trim(const std::string& s) {
   size_t b = s.find_first_not_of(" \t\r");
@@ -30,6 +24,12 @@ std::string Trim(const std::string& s) {
 }
 
 }  // namespace
+
+std::string TensorShape(const cv::Mat& m) {
+  std::string s = "[";
+  for (int i = 0; i < m.dims; ++i) s += (i ? ", " : "") + std::to_string(m.size[i]);
+  return s + "]";
+}
 
 const char* LayoutName(OutputLayout layout) {
   switch (layout) {
@@ -69,7 +69,7 @@ OutputLayout DetectLayout(const cv::Mat& out, int nc, const std::string& what) {
       if (b > a && a > 4) return OutputLayout::kYoloV8;
     }
   }
-  throw InputError(what, fmt::format("output shape {} fits no known YOLO layout{}", ShapeString(out),
+  throw InputError(what, fmt::format("output shape {} fits no known YOLO layout{}", TensorShape(out),
                                      nc > 0 ? fmt::format(" for {} classes ([N, {}] darknet, [B, N, {}] v5/v7, "
                                                           "[B, {}, N] v8, [N, 7] end-to-end)",
                                                           nc, 5 + nc, 5 + nc, 4 + nc)
@@ -83,7 +83,7 @@ std::vector<Candidate> DecodeOutput(const cv::Mat& out, OutputLayout layout, cv:
   if (bi < 0 || bi >= batch_size) throw OptionsError("batch index out of range");
   std::vector<Candidate> cands;
   auto bad = [&](const std::string& why) {
-    return InputError("model output", fmt::format("shape {} does not fit layout {}: {}", ShapeString(out),
+    return InputError("model output", fmt::format("shape {} does not fit layout {}: {}", TensorShape(out),
                                                   LayoutName(layout), why));
   };
   const float* data = out.ptr<float>();

@@ -20,6 +20,8 @@ enum class OutputLayout {
 };
 
 const char* LayoutName(OutputLayout layout);
+// "[1, 3549, 85]": a tensor's shape for messages.
+std::string TensorShape(const cv::Mat& tensor);
 OutputLayout ParseLayout(const std::string& name);  // auto|darknet|v5|v7|v8|e2e|picodet|yolox; throws OptionsError
 
 // Picks the layout of one output tensor. `num_classes` (> 0) disambiguates
