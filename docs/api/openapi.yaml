@@ -232,6 +232,11 @@ components:
       required: true
       schema: {type: integer, minimum: 1}
 paths:
+  /metrics:
+    get:
+      summary: Prometheus text exposition (request latency histogram, requests by status, stream clients, messages, messages/s, coalesced and dropped)
+      responses:
+        '200': {description: metrics, content: {text/plain: {schema: {type: string}}}}
   /api/v1/health:
     get:
       summary: Liveness; 200 once the server is ready

@@ -375,6 +375,16 @@ std::shared_ptr<Router> MakeApiRouter(ApiContext context) {
     return JsonResponse(200, Dump(j));
   });
 
+  // Prometheus text exposition (counts and latencies only: no names, tokens or content).
+  r.Add("GET", "/metrics", [api](HttpRequest&) {
+    if (!api->c.metrics) throw HttpError(404, "metrics are not collected by this server", "");
+    HttpResponse res;
+    res.content_type = "text/plain; version=0.0.4; charset=utf-8";
+    const double now = api->c.now();
+    res.body = api->c.metrics->Exposition(api->c.hub ? api->c.hub->counters() : StreamHub::Counters{}, now - api->started, now);
+    return res;
+  });
+
   // ---- auth ----
   r.Add("POST", v1 + "/auth/login", [api](HttpRequest& req) {
     const json j = Body(req);

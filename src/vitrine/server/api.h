@@ -12,6 +12,7 @@
 #include "vitrine/server/auth.h"
 #include "vitrine/server/router.h"
 #include "vitrine/server/store.h"
+#include "vitrine/server/metrics.h"
 #include "vitrine/server/twin_stream.h"
 #include "vitrine/survey/questionnaire.h"
 
@@ -25,6 +26,7 @@ struct ApiContext {
   std::filesystem::path web_root;       // static files for everything outside /api and /ws (empty: none)
   std::function<double()> now;          // unix seconds (default: the system clock)
   int max_visits_per_hour = 120;        // visit tokens per client address and hour
+  std::shared_ptr<ServerMetrics> metrics;  // GET /metrics (absent: the route answers 404)
 };
 
 // The API's routes plus the static-file fallback.

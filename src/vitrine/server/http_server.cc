@@ -130,12 +130,16 @@ class Session : public std::enable_shared_from_this<Session> {
     const auto remote = stream_.socket().remote_endpoint(ec);
     request.remote = ec ? std::string() : remote.address().to_string();
     HttpResponse response;
+    const auto started = std::chrono::steady_clock::now();
     try {
       ParseTarget(request.target, request.path, request.query);
       response = shared_.router->Dispatch(request);
     } catch (const HttpError& e) {
       response = ErrorResponse(e.status(), e.what(), e.field());
     }
+    if (shared_.options.metrics)
+      shared_.options.metrics->ObserveRequest(
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(), response.status);
     Send(std::move(response), req.version(), req.keep_alive(), req.method() == http::verb::head);
   }
 

@@ -8,6 +8,7 @@
 #include <thread>
 #include <vector>
 
+#include "vitrine/server/metrics.h"
 #include "vitrine/server/router.h"
 #include "vitrine/server/twin_stream.h"
 #include "vitrine/server/ws_session.h"
@@ -24,6 +25,7 @@ struct HttpServerOptions {
   std::string upload_path = "/api/v1/assets";
   double request_timeout_s = 30;  // reading one request / writing one response
   WsOptions ws;
+  std::shared_ptr<ServerMetrics> metrics;  // when set, every routed request is observed (GET /metrics)
   void Check() const;  // OptionsError naming --host, --port, --threads
 };
 

@@ -99,6 +99,8 @@ void RunServer(const ServeOptions& options, const ServeCallbacks& callbacks) {
   context.store = &store;
   context.auth = &auth;
   context.hub = std::make_shared<StreamHub>();
+  context.metrics = std::make_shared<ServerMetrics>();
+  const auto metrics = context.metrics;
   const auto groups = options.content / "survey" / "groups.yaml";
   if (std::filesystem::exists(groups, ec)) context.questionnaire = survey::ReadQuestionnaire(groups);
   const auto web = options.content / "web";
@@ -116,6 +118,7 @@ void RunServer(const ServeOptions& options, const ServeCallbacks& callbacks) {
   http.host = options.host;
   http.port = options.port;
   http.threads = options.threads;
+  http.metrics = metrics;
   http.max_upload_bytes = static_cast<size_t>(options.max_upload_mb * 1024 * 1024);
 
   // SIGINT/SIGTERM are taken by sigwait below: block them before any thread starts (threads inherit it).

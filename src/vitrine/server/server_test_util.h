@@ -94,7 +94,10 @@ class TestServer {
     c.auth = auth_.get();
     c.hub = hub_;
     c.web_root = std::move(web_root);
+    metrics_ = std::make_shared<ServerMetrics>();
+    c.metrics = metrics_;
     router_ = MakeApiRouter(c);
+    options.metrics = metrics_;
     options.host = "127.0.0.1";
     options.port = 0;
     server_ = std::make_unique<HttpServer>(options, router_, hub_);
@@ -130,6 +133,7 @@ class TestServer {
   Store store_;
   std::unique_ptr<Auth> auth_;
   std::shared_ptr<StreamHub> hub_;
+  std::shared_ptr<ServerMetrics> metrics_;
   std::shared_ptr<Router> router_;
   std::unique_ptr<HttpServer> server_;
   int users_ = 0;
