@@ -30,7 +30,10 @@ function(vitrine_add_module name)
     gtest_discover_tests(${target}_test
       DISCOVERY_MODE PRE_TEST
       # Open3D's OpenMP threads spin while waiting; on 2 shared cores that starves the test itself.
-      PROPERTIES ENVIRONMENT "VITRINE_SHARED_DATA=${VITRINE_SHARED_DATA_DIR};OMP_WAIT_POLICY=passive"
+      # One variable per property: gtest_discover_tests splits a list value, so a second variable in
+      # ENVIRONMENT never reached the tests.
+      PROPERTIES ENVIRONMENT "VITRINE_SHARED_DATA=${VITRINE_SHARED_DATA_DIR}"
+                 ENVIRONMENT_MODIFICATION "OMP_WAIT_POLICY=set:passive"
       TEST_PREFIX "${name}.")
   endif()
 endfunction()

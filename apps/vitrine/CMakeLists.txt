@@ -23,6 +23,7 @@ if(VITRINE_BUILD_TESTS)
   add_dependencies(vitrine_cli_test vitrine)
   gtest_discover_tests(vitrine_cli_test
     DISCOVERY_MODE PRE_TEST
-    PROPERTIES ENVIRONMENT "VITRINE_SHARED_DATA=${VITRINE_SHARED_DATA_DIR};OMP_WAIT_POLICY=passive"
+    PROPERTIES ENVIRONMENT "VITRINE_SHARED_DATA=${VITRINE_SHARED_DATA_DIR}"
+               ENVIRONMENT_MODIFICATION "OMP_WAIT_POLICY=set:passive"
     TEST_PREFIX "cli.")
 endif()
