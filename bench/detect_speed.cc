@@ -24,6 +24,7 @@ namespace {
 struct Timing {
   std::string name;
   std::function<long(size_t)> run;  // frame index
+  size_t forward = 0;               // index of the same model's bare-forward-pass row
   double wall = 0, cpu = 0;
   long frames = 0, detections = 0;
 };
@@ -109,13 +110,14 @@ int main(int argc, char** argv) {
   size_t peer_index = 0;
   for (size_t k = 0; k < list.size(); ++k) {
     const float conf = list[k].opt.conf_threshold;
-    t.push_back({list[k].label + ": vitrine Detector", [&, k](size_t i) { return static_cast<long>(ours[k].Detect(frames[i]).size()); }});
+    const size_t forward_row = t.size() + 1;
+    t.push_back({list[k].label + ": vitrine Detector", [&, k](size_t i) { return static_cast<long>(ours[k].Detect(frames[i]).size()); }, forward_row});
     t.push_back({list[k].label + ": forward pass only", [&, k](size_t i) {
                    std::vector<cv::Mat> outs;
                    nets[k].setInput(blobs[k][i]);
                    nets[k].forward(outs, nets[k].getUnconnectedOutLayersNames());
                    return 0L;
-                 }});
+                 }, forward_row});
     if (list[k].opt.onnx.empty()) {
       const size_t p = peer_index++;
       t.push_back({list[k].label + ": cv::dnn::DetectionModel", [&, p, conf](size_t i) {
@@ -124,7 +126,7 @@ int main(int argc, char** argv) {
                      std::vector<cv::Rect> boxes;
                      peers[p].detect(frames[i], ids, scores, boxes, conf, 0.45f);
                      return static_cast<long>(boxes.size());
-                   }});
+                   }, forward_row});
     }
   }
   for (auto& tm : t) tm.run(0);  // warm-up
@@ -142,17 +144,11 @@ int main(int argc, char** argv) {
   std::printf("(wall counts waiting for a busy CPU; \"vs forward\" = the bare forward pass's wall / the pipeline's)\n\n");
   std::printf("| %-46s | %8s | %7s | %8s | %8s | %10s |\n", "pipeline", "wall ms", "FPS", "CPU ms", "dets/frm", "vs forward");
   std::printf("|%s|---------:|--------:|---------:|---------:|-----------:|\n", std::string(48, '-').c_str());
-  for (size_t i = 0; i < t.size(); ++i) {
-    const Timing& tm = t[i];
-    // The forward-only row of the same model.
-    const Timing* fwd = nullptr;
-    for (const auto& o : t)
-      if (o.name.find(": forward pass only") != std::string::npos &&
-          o.name.substr(0, o.name.find(':')) == tm.name.substr(0, tm.name.find(':')))
-        fwd = &o;
+  for (const Timing& tm : t) {
+    const Timing& fwd = t[tm.forward];
     std::printf("| %-46s | %8.2f | %7.1f | %8.2f | %8.2f | %10.2f |\n", tm.name.c_str(), 1e3 * tm.wall / tm.frames,
                 tm.frames / tm.wall, 1e3 * tm.cpu / tm.frames, static_cast<double>(tm.detections) / tm.frames,
-                fwd ? (fwd->wall / fwd->frames) / (tm.wall / tm.frames) : 1.0);
+                (fwd.wall / fwd.frames) / (tm.wall / tm.frames));
   }
   return 0;
 }

@@ -65,24 +65,18 @@ void AddDetectCommand(CLI::App& app) {
     detect::DetectRunOptions o;
     o.detector = detect::ResolveModel(a->cfg, a->weights, a->onnx);
     if (!a->names.empty()) o.detector.names = a->names;
-    const cv::Size described_size = o.detector.input_size;
     if (a->input_size != 0) o.detector.input_size = {a->input_size, a->input_size};
     if (a->resize != "auto")
       o.detector.resize = a->resize == "stretch"     ? detect::ResizeMode::kStretch
                           : a->resize == "letterbox" ? detect::ResizeMode::kLetterbox
                                                      : detect::ResizeMode::kLetterboxTopLeft;
     if (a->layout != "auto") o.detector.layout = detect::ParseLayout(a->layout);
-    const std::vector<eval::CocoCategory> model_classes = o.detector.names.empty()
-                                                              ? eval::Coco80Categories()
-                                                              : detect::CategoriesForNames(detect::ReadClassNames(o.detector.names));
-    // Operating point: --conf when given, else thresholds fitted for this model, else the model's own.
-    const bool resized = !o.detector.description.empty() && o.detector.input_size != described_size;
+    const std::vector<eval::CocoCategory> model_classes = detect::ModelClasses(o.detector);
+    // Operating point: --conf when given, else thresholds fitted for this model (at its own input size), else
+    // the model's own.
     if (conf_opt->count() > 0) {
       o.detector.conf_threshold = a->conf;
-    } else if (resized) {
-      spdlog::info("--input-size given: fitted score thresholds of {} not used (they belong to its own input size)",
-                   o.detector.model_name);
-    } else if (detect::ApplyFittedThresholds(o.detector, detect::LoadClassConfigOrDefault(a->class_config), model_classes)) {
+    } else if (detect::ApplyFittedThresholds(o.detector, detect::LoadClassConfigOrDefault(a->class_config))) {
       spdlog::info("score thresholds fitted for {} (from {})", o.detector.model_name,
                    a->class_config.empty() ? detect::ShippedClassConfigPath().string() : a->class_config);
     }

@@ -224,6 +224,14 @@ std::string CocoName(int id) {
   return std::to_string(id);
 }
 
+// One model's thresholds as a flow mapping, valid in JSON and YAML alike: {"default": 0.260, "person": 0.350}.
+std::string ThresholdsFlow(const ModelThresholds& t) {
+  std::string s;
+  if (t.default_threshold >= 0) s += fmt::format("\"default\": {:.3f}", t.default_threshold);
+  for (const auto& [id, v] : t.per_class) s += fmt::format("{}\"{}\": {:.3f}", s.empty() ? "" : ", ", CocoName(id), v);
+  return "{" + s + "}";
+}
+
 }  // namespace
 
 void SaveClassConfig(const std::filesystem::path& path, const ClassConfig& cfg) {
@@ -236,24 +244,18 @@ void SaveClassConfig(const std::filesystem::path& path, const ClassConfig& cfg) 
       s += fmt::format("    {{\"id\": {}, \"name\": \"{}\", \"label\": \"{}\", \"mobility\": \"{}\"}}{}\n", c.category_id,
                        c.name, c.label, MobilityName(c.mobility), i + 1 < cfg.classes.size() ? "," : "");
     }
-    s += fmt::format(
-        "  ],\n  \"update_period_s\": {{\"movable\": {}, \"partially_movable\": {}, \"immovable\": {}}}\n}}\n",
-        cfg.movable_period_s, cfg.partially_movable_period_s, cfg.immovable_period_s);
+    s += fmt::format("  ],\n  \"update_period_s\": {{\"movable\": {}, \"partially_movable\": {}, \"immovable\": {}}}",
+                     cfg.movable_period_s, cfg.partially_movable_period_s, cfg.immovable_period_s);
     if (!cfg.score_thresholds.empty()) {
-      s.resize(s.size() - 3);  // reopen the object: drop "\n}\n"
       s += ",\n  \"score_thresholds\": {";
-      bool first_model = true;
+      const char* sep = "\n";
       for (const auto& [model, t] : cfg.score_thresholds) {
-        s += fmt::format("{}\n    \"{}\": {{", first_model ? "" : ",", model);
-        first_model = false;
-        bool first = true;
-        if (t.default_threshold >= 0) s += fmt::format("\"default\": {:.3f}", t.default_threshold), first = false;
-        for (const auto& [id, v] : t.per_class)
-          s += fmt::format("{}\"{}\": {:.3f}", first ? "" : ", ", CocoName(id), v), first = false;
-        s += "}";
+        s += fmt::format("{}    \"{}\": {}", sep, model, ThresholdsFlow(t));
+        sep = ",\n";
       }
-      s += "\n  }\n}\n";
+      s += "\n  }";
     }
+    s += "\n}\n";
   } else {
     s = "# Vitrine classes of interest (COCO names or ids) and how often the twin refreshes them.\n"
         "# movable: every frame; partially_movable: every 5 minutes; immovable: every 24 hours.\n";
@@ -267,14 +269,7 @@ void SaveClassConfig(const std::filesystem::path& path, const ClassConfig& cfg) 
                      cfg.partially_movable_period_s, cfg.immovable_period_s);
     if (!cfg.score_thresholds.empty()) {
       s += "score_thresholds:\n";
-      for (const auto& [model, t] : cfg.score_thresholds) {
-        s += fmt::format("  \"{}\": {{", model);
-        bool first = true;
-        if (t.default_threshold >= 0) s += fmt::format(" default: {:.3f}", t.default_threshold), first = false;
-        for (const auto& [id, v] : t.per_class)
-          s += fmt::format("{} \"{}\": {:.3f}", first ? "" : ",", CocoName(id), v), first = false;
-        s += " }\n";
-      }
+      for (const auto& [model, t] : cfg.score_thresholds) s += fmt::format("  \"{}\": {}\n", model, ThresholdsFlow(t));
     }
   }
   WriteFileAtomically(path, s);

@@ -69,6 +69,10 @@ void DetectorOptions::Check() const {
   p.ThrowIfAny();
 }
 
+std::vector<eval::CocoCategory> ModelClasses(const DetectorOptions& o) {
+  return o.names.empty() ? eval::Coco80Categories() : CategoriesForNames(ReadClassNames(o.names));
+}
+
 std::vector<std::string> ReadClassNames(const std::filesystem::path& path) {
   std::string text = ReadFile(path);
   std::vector<std::string> names;
@@ -183,7 +187,7 @@ struct Detector::Impl {
     net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
     out_names = net.getUnconnectedOutLayersNames();
     if (opt.threads > 0) cv::setNumThreads(opt.threads);
-    classes = opt.names.empty() ? eval::Coco80Categories() : CategoriesForNames(ReadClassNames(opt.names));
+    classes = ModelClasses(opt);
     input = opt.input_size.area() > 0 ? opt.input_size
             : (darknet && net_size.area() > 0) ? net_size
                                                 : cv::Size(640, 640);

@@ -44,6 +44,7 @@ struct DetectorOptions {
   int reg_max = 7;           // picodet: distance bins per side - 1
   std::string model_name;    // from a model description; names fitted score thresholds
   std::filesystem::path description;  // the model description JSON these options came from, if any
+  cv::Size described_input_size{0, 0};  // the description's input size (fitted thresholds belong to it)
   float conf_threshold = 0.25f;
   // Per model class index (empty = conf_threshold for every class); see ApplyScoreThresholds.
   std::vector<float> class_thresholds;
@@ -90,6 +91,9 @@ class Detector {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// The model's classes: its names file's (CategoriesForNames), else the 80 COCO classes.
+std::vector<eval::CocoCategory> ModelClasses(const DetectorOptions& options);
 
 // Reads a names file (one class a line). Throws InputError when empty or unreadable.
 std::vector<std::string> ReadClassNames(const std::filesystem::path& path);

@@ -158,7 +158,7 @@ DetectorOptions ParseModelDescription(const std::string& text, const fs::path& p
   const int w = r.Integer(input, "width", "input.width", 0, 32, kMaxInputSide);
   const int h = r.Integer(input, "height", "input.height", w, 32, kMaxInputSide);
   if (w % 32 || h % 32) r.Fail("input.width", fmt::format("and height must be multiples of 32, got {}x{}", w, h));
-  o.input_size = {w, h};
+  o.input_size = o.described_input_size = {w, h};
   const std::string resize = r.String(input, "resize", "input.resize", false);
   if (resize.empty()) o.resize = ResizeMode::kAuto;
   else if (resize == "stretch") o.resize = ResizeMode::kStretch;
@@ -200,10 +200,10 @@ DetectorOptions ParseModelDescription(const std::string& text, const fs::path& p
   return o;
 }
 
-bool ApplyFittedThresholds(DetectorOptions& o, const ClassConfig& config,
-                           const std::vector<eval::CocoCategory>& model_classes) {
+bool ApplyFittedThresholds(DetectorOptions& o, const ClassConfig& config) {
   auto it = config.score_thresholds.find(o.model_name);
-  if (o.model_name.empty() || it == config.score_thresholds.end()) return false;
+  if (o.model_name.empty() || it == config.score_thresholds.end() || o.input_size != o.described_input_size) return false;
+  const std::vector<eval::CocoCategory> model_classes = ModelClasses(o);
   const ModelThresholds& t = it->second;
   const float fallback = t.default_threshold >= 0 ? t.default_threshold : o.conf_threshold;
   o.class_thresholds.assign(model_classes.size(), fallback);

@@ -44,8 +44,8 @@ bool IsModelDescription(const std::filesystem::path& path);
 
 // Score thresholds fitted for the model `options.model_name` in `config` (per class of
 // interest, default for the rest of the model's classes) as per-class thresholds.
-// Returns false (options unchanged) when the config has none for that model.
-bool ApplyFittedThresholds(DetectorOptions& options, const ClassConfig& config,
-                           const std::vector<eval::CocoCategory>& model_classes);
+// Returns false (options unchanged) when the config has none for that model, or when the
+// input size was changed from the description's (the thresholds were fitted at that size).
+bool ApplyFittedThresholds(DetectorOptions& options, const ClassConfig& config);
 
 }  // namespace vitrine::detect

@@ -131,12 +131,16 @@ TEST(ModelDescription, FittedThresholdsApplyToTheirModelOnly) {
   t.per_class[1] = 0.5f;  // person
   cfg.score_thresholds["yolox-nano-640"] = t;
   DetectorOptions o = DefaultModelOptions();
-  ASSERT_TRUE(ApplyFittedThresholds(o, cfg, eval::Coco80Categories()));
+  DetectorOptions resized = o;
+  resized.input_size = {416, 416};
+  EXPECT_FALSE(ApplyFittedThresholds(resized, cfg));  // fitted at 640
+  EXPECT_TRUE(resized.class_thresholds.empty());
+  ASSERT_TRUE(ApplyFittedThresholds(o, cfg));
   ASSERT_EQ(o.class_thresholds.size(), 80u);
   EXPECT_FLOAT_EQ(o.class_thresholds[0], 0.5f);
   EXPECT_FLOAT_EQ(o.class_thresholds[56], 0.3f);  // chair: the default
   DetectorOptions other = FastModelOptions();
-  EXPECT_FALSE(ApplyFittedThresholds(other, cfg, eval::Coco80Categories()));
+  EXPECT_FALSE(ApplyFittedThresholds(other, cfg));
   EXPECT_TRUE(other.class_thresholds.empty());
 }
 

@@ -62,14 +62,12 @@ TwinRunSummary RunTwin(const TwinRunOptions& options) {
   std::unique_ptr<BoxDetector> boxes;
   if (det_mode == "model") {
     detect::DetectorOptions d = detect::ResolveModel(options.model, options.model_weights, options.model_onnx);
-    const cv::Size described = d.input_size;
     if (options.input_size > 0) d.input_size = {options.input_size, options.input_size};
-    const std::vector<eval::CocoCategory> model_classes =
-        d.names.empty() ? eval::Coco80Categories() : detect::CategoriesForNames(detect::ReadClassNames(d.names));
+    const std::vector<eval::CocoCategory> model_classes = detect::ModelClasses(d);
     if (options.conf) {
       d.conf_threshold = *options.conf;
-    } else if (d.input_size == described || d.description.empty()) {
-      detect::ApplyFittedThresholds(d, po.classes, model_classes);  // thresholds belong to the model's own input size
+    } else {
+      detect::ApplyFittedThresholds(d, po.classes);
     }
     d.keep_classes = po.classes.ClassIndices(model_classes);
     // Boxes below the detector's lowest per-class threshold never reach the twin; the detector applies the rest.
