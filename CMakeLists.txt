@@ -68,7 +68,7 @@ set(VITRINE_SHARED_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Sha
 include(cmake/VitrineModule.cmake)
 
 # Modules in dependency order (core <- calib <- stereo <- cloud <- slam; detect/twin apart).
-set(VITRINE_MODULES core testing synth calib stereo eval cloud survey detect pose mapping twin server)
+set(VITRINE_MODULES core testing synth calib stereo eval cloud slam survey detect pose mapping twin server)
 # VITRINE_ONLY_MODULES="core;testing;calib" builds a subset (for working on one area).
 set(VITRINE_ONLY_MODULES "" CACHE STRING "Build only these modules (empty = all)")
 if(VITRINE_ONLY_MODULES)

@@ -21,3 +21,8 @@ if(TARGET bench_ws_fanout)
   pkg_check_modules(MOSQUITTO REQUIRED IMPORTED_TARGET libmosquitto)
   target_link_libraries(bench_ws_fanout PRIVATE PkgConfig::MOSQUITTO)
 endif()
+# bench_slam_rgbd runs OpenCV contrib's rgbd odometry (Debian libopencv-contrib-dev) as the peer.
+if(TARGET bench_slam_rgbd)
+  find_package(OpenCV 4 REQUIRED COMPONENTS rgbd)
+  target_link_libraries(bench_slam_rgbd PRIVATE opencv_rgbd)
+endif()

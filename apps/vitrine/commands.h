@@ -66,5 +66,6 @@ void RegisterDetectCommands(CLI::App& app);     // detect, eval detect, dataset 
 void RegisterRenderCommand(CLI::App& app);      // render (pictures of clouds and meshes)
 void RegisterEvalTrajCommand(CLI::App& app);    // eval traj (ATE / RPE as evo)
 void RegisterServeCommand(CLI::App& app);       // serve (museum + twin server)
+void RegisterSlamCommand(CLI::App& app);        // slam (stereo / RGB-D visual SLAM)
 
 }  // namespace vitrine::app

@@ -62,6 +62,7 @@ int main(int argc, char** argv) {
   vitrine::app::RegisterRenderCommand(app);
   vitrine::app::RegisterEvalTrajCommand(app);
   vitrine::app::RegisterServeCommand(app);
+  vitrine::app::RegisterSlamCommand(app);
   // Other areas add their Register*Command(s) call here.
 
   if (const std::string unknown = UnknownCommand(app, argc, argv); !unknown.empty()) {

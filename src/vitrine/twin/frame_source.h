@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "vitrine/core/video_source.h"
 #include "vitrine/pose/yaw_estimator.h"
 #include "vitrine/twin/office_render.h"
 #include "vitrine/twin/office_world.h"
@@ -39,11 +40,9 @@ class FrameSource {
   virtual bool has_truth() const { return false; }
 };
 
-struct VideoSourceOptions {
-  double fps = 0;   // 0: from the container (fallback 30); used when positions are missing
-  int stride = 1;   // every n-th frame
-  int max_frames = 0;  // 0: all
-};
+// Video files, cameras and image lists are read by core's VideoSource (shared with slam);
+// these wrap it.
+using VideoSourceOptions = vitrine::VideoSourceOptions;
 // Video file. Throws InputError naming the file when it cannot be opened.
 std::unique_ptr<FrameSource> OpenVideoSource(const std::filesystem::path& path, const VideoSourceOptions& options = {});
 // Live camera by index (time = seconds since opening, steady clock).
