@@ -37,6 +37,7 @@ vitrine_add_fuzzer(correspondence vitrine_mapping)
 vitrine_add_fuzzer(mapping_model vitrine_mapping)
 vitrine_add_fuzzer(plane_camera vitrine_pose)
 vitrine_add_fuzzer(ws_message vitrine_server)
+vitrine_add_fuzzer(slam_map vitrine_slam)
 
 get_property(fuzzers GLOBAL PROPERTY VITRINE_FUZZERS)
 add_custom_target(fuzzers DEPENDS ${fuzzers})

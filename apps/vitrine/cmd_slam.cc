@@ -24,6 +24,7 @@ struct SlamArgs {
   bool deterministic = false, kitti = false, mesh = false, no_dense = false;
   double mesh_voxel = 0;
   double max_depth = 6.0;
+  double depth_noise = 3.0;
   std::uint64_t seed = 1;
 };
 
@@ -50,6 +51,7 @@ void Run(const SlamArgs& a) {
   o.sequence.max_frames = a.max_frames;
   o.slam.tracker.features.features = a.features;
   o.slam.tracker.max_rgbd_depth = a.max_depth;
+  o.slam.tracker.rgbd_depth_noise_scale = a.depth_noise;
   o.slam.tracker.seed = a.seed;
   o.slam.deterministic = a.deterministic;
   o.slam.dense_enabled = !a.no_dense;
@@ -83,6 +85,8 @@ void RegisterSlamCommand(CLI::App& app) {
   cmd->add_option("--max-frames", a->max_frames, "Stop after this many frames (0: all)")->capture_default_str();
   cmd->add_option("--features", a->features, "ORB features per image")->capture_default_str();
   cmd->add_option("--max-depth", a->max_depth, "RGB-D depth beyond this is ignored [m]")->capture_default_str();
+  cmd->add_option("--depth-noise", a->depth_noise, "RGB-D: depth noise as a multiple of the Kinect model (weight of depth vs pixels)")
+      ->capture_default_str();
   cmd->add_option("--seed", a->seed, "RANSAC seed")->capture_default_str();
   cmd->add_flag("--deterministic", a->deterministic, "One thread, fixed order: the same trajectory every run");
   cmd->add_flag("--kitti", a->kitti, "Also write trajectory_kitti.txt (KITTI format, first frame = identity)");

@@ -1,6 +1,6 @@
 #pragma once
 // Thread hand-over of immutable messages: a bounded FIFO (Push waits while it is full) and a
-// one-slot mailbox (Put replaces what was not taken yet). Close() wakes every waiter; after
+// one-slot mailbox (Put replaces what was not taken yet; WaitTake waits for a Put). Close() wakes every waiter; after
 // it Push/Put do nothing and Pop drains what is left, then returns nullopt.
 #include <condition_variable>
 #include <cstddef>
@@ -67,6 +67,7 @@ class Mailbox {
   void Put(T value) {
     std::lock_guard lock(mutex_);
     value_ = std::move(value);
+    changed_.notify_all();
   }
   // What was put since the last Take, if anything (does not wait).
   std::optional<T> Take() {
@@ -75,10 +76,25 @@ class Mailbox {
     value_.reset();
     return out;
   }
+  // Waits until something is put (or Close); nullopt when closed with nothing put.
+  std::optional<T> WaitTake() {
+    std::unique_lock lock(mutex_);
+    changed_.wait(lock, [&] { return closed_ || value_.has_value(); });
+    std::optional<T> out = std::move(value_);
+    value_.reset();
+    return out;
+  }
+  void Close() {
+    std::lock_guard lock(mutex_);
+    closed_ = true;
+    changed_.notify_all();
+  }
 
  private:
   std::mutex mutex_;
+  std::condition_variable changed_;
   std::optional<T> value_;
+  bool closed_ = false;
 };
 
 }  // namespace vitrine

@@ -53,6 +53,7 @@ struct Intrinsics {
 struct Measurement {
   double u, v, ur;  // ur: NaN for mono
   double inv_sigma;
+  double disparity_inv_sigma;  // > 0: RGB-D disparity residual
   bool stereo;
   int dim() const { return stereo ? 3 : 2; }
 };
@@ -64,6 +65,7 @@ Measurement MakeMeasurement(const Observation& o) {
   m.ur = o.right_u;
   m.stereo = std::isfinite(o.right_u);
   m.inv_sigma = 1 / std::sqrt(o.sigma2);
+  m.disparity_inv_sigma = o.disparity_sigma > 0 ? 1 / o.disparity_sigma : 0;
   return m;
 }
 
@@ -77,7 +79,10 @@ inline bool ProjectResidual(const Intrinsics& k, const Measurement& m, const Eig
   const double u = k.fx * pc.x() * iz + k.cx;
   r[0] = s * (u - m.u);
   r[1] = s * (k.fy * pc.y() * iz + k.cy - m.v);
-  if (m.stereo) r[2] = s * (u - k.bf * iz - m.ur);
+  if (m.stereo) {
+    if (m.disparity_inv_sigma > 0) r[2] = m.disparity_inv_sigma * (k.bf * iz - (m.u - m.ur));
+    else r[2] = s * (u - k.bf * iz - m.ur);
+  }
   if (dr_dpc) {
     const double iz2 = iz * iz;
     dr_dpc[0] = s * k.fx * iz;
@@ -86,7 +91,11 @@ inline bool ProjectResidual(const Intrinsics& k, const Measurement& m, const Eig
     dr_dpc[3] = 0;
     dr_dpc[4] = s * k.fy * iz;
     dr_dpc[5] = -s * k.fy * pc.y() * iz2;
-    if (m.stereo) {
+    if (m.stereo && m.disparity_inv_sigma > 0) {
+      dr_dpc[6] = 0;
+      dr_dpc[7] = 0;
+      dr_dpc[8] = -m.disparity_inv_sigma * k.bf * iz2;
+    } else if (m.stereo) {
       dr_dpc[6] = s * k.fx * iz;
       dr_dpc[7] = 0;
       dr_dpc[8] = s * (k.bf - k.fx * pc.x()) * iz2;

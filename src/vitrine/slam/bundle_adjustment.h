@@ -27,6 +27,10 @@ struct Observation {
   Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
   double right_u = std::numeric_limits<double>::quiet_NaN();  // NaN: monocular observation
   double sigma2 = 1;                                          // pixel variance (>= 1 per pyramid level)
+  // RGB-D: > 0 makes the third residual the measured disparity u - right_u = fx b / z against
+  // the projected one, with this standard deviation (pixels; from the depth sensor's noise),
+  // independent of the pixel's own error. 0: stereo, the right column with sigma2.
+  double disparity_sigma = 0;
 };
 
 struct BundleOptions {

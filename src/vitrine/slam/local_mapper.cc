@@ -38,8 +38,12 @@ struct LocalMapper::Impl {
   MapperStats stats;
   std::deque<int> recent_points;
 
-  Impl(const SequenceInfo& i, const LocalMapperOptions& o, const ScalePyramid& p, double b, double c)
-      : info(i), options(o), pyramid(p), baseline(b), close_depth(c) {}
+  ObservationModel model;
+
+  Impl(const SequenceInfo& i, const LocalMapperOptions& o, const ObservationModel& m, double c)
+      : info(i), options(o), pyramid(*m.pyramid), baseline(m.bf / i.camera.fx), close_depth(c), model(m) {
+    model.pyramid = &pyramid;
+  }
 
   void CreatePoints(Keyframe& kf) {
     const FrameFeatures& f = *kf.features;
@@ -203,13 +207,7 @@ struct LocalMapper::Impl {
         auto it = pose_index.find(k);
         if (it == pose_index.end()) continue;
         const FrameFeatures& f = *map.FindKeyframe(k)->features;
-        Observation o;
-        o.pose = it->second;
-        o.point = static_cast<int>(i);
-        o.pixel = f.pixels[keypoint];
-        o.right_u = f.right_u[keypoint];
-        o.sigma2 = pyramid.sigma2[f.keypoints[keypoint].octave];
-        problem.observations.push_back(o);
+        problem.observations.push_back(model.Make(f, keypoint, it->second, static_cast<int>(i)));
         obs_of.emplace_back(k, point_ids[i]);
       }
     }
@@ -312,10 +310,10 @@ struct LocalMapper::Impl {
   }
 };
 
-LocalMapper::LocalMapper(const SequenceInfo& info, const LocalMapperOptions& options, const ScalePyramid& pyramid,
-                         double baseline, double close_depth) {
+LocalMapper::LocalMapper(const SequenceInfo& info, const LocalMapperOptions& options, const ObservationModel& model,
+                         double close_depth) {
   options.Check();
-  impl_ = std::make_unique<Impl>(info, options, pyramid, baseline, close_depth);
+  impl_ = std::make_unique<Impl>(info, options, model, close_depth);
 }
 LocalMapper::~LocalMapper() = default;
 const Map& LocalMapper::map() const { return impl_->map; }

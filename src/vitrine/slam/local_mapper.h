@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "vitrine/slam/map.h"
+#include "vitrine/slam/matching.h"
 #include "vitrine/slam/sequence.h"
 
 namespace vitrine::slam {
@@ -28,8 +29,8 @@ struct MapperStats {
 
 class LocalMapper {
  public:
-  LocalMapper(const SequenceInfo& info, const LocalMapperOptions& options, const ScalePyramid& pyramid, double baseline,
-              double close_depth);
+  // `model`: the tracker's observation model (its pyramid is copied); `close_depth` in metres.
+  LocalMapper(const SequenceInfo& info, const LocalMapperOptions& options, const ObservationModel& model, double close_depth);
   ~LocalMapper();
   LocalMapper(const LocalMapper&) = delete;
   LocalMapper& operator=(const LocalMapper&) = delete;

@@ -130,4 +130,19 @@ std::vector<std::pair<int, int>> MatchByDescriptor(const FrameFeatures& a, const
   return pairs;
 }
 
+Observation ObservationModel::Make(const FrameFeatures& f, int keypoint, int pose, int point) const {
+  Observation o;
+  o.pose = pose;
+  o.point = point;
+  o.pixel = f.pixels[keypoint];
+  o.right_u = f.right_u[keypoint];
+  o.sigma2 = pyramid->sigma2[f.keypoints[keypoint].octave];
+  if (rgbd && std::isfinite(o.right_u) && f.depth[keypoint] > 0) {
+    const double z = f.depth[keypoint];
+    const double sigma_z = depth_noise_scale * (0.0012 + 0.0019 * (z - 0.4) * (z - 0.4));
+    o.disparity_sigma = bf * sigma_z / (z * z);
+  }
+  return o;
+}
+
 }  // namespace vitrine::slam

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "vitrine/core/camera.h"
+#include "vitrine/slam/bundle_adjustment.h"
 #include "vitrine/slam/features.h"
 
 namespace vitrine::slam {
@@ -49,5 +50,17 @@ int PredictLevel(double distance, double max_distance, const ScalePyramid& pyram
 
 // Keeps the pairs whose angle difference falls in the three fullest of 30 histogram bins.
 void KeepConsistentOrientation(std::vector<std::pair<int, int>>& pairs, const std::vector<float>& angle_difference);
+
+// How a keypoint becomes an optimisation observation: pixel variance from its pyramid level;
+// for RGB-D with depth, the disparity residual weighted by the depth sensor's noise
+// sigma(z) = noise_scale * (0.0012 + 0.0019 (z - 0.4)^2) m (Kinect-type, Nguyen et al. 2012);
+// for stereo, the right column with the pixel variance.
+struct ObservationModel {
+  const ScalePyramid* pyramid = nullptr;
+  bool rgbd = false;
+  double bf = 0;                 // fx * (virtual) baseline
+  double depth_noise_scale = 1;  // RGB-D: multiplies the sensor model (registration, timing)
+  Observation Make(const FrameFeatures& f, int keypoint, int pose, int point) const;
+};
 
 }  // namespace vitrine::slam

@@ -67,8 +67,8 @@ SlamRunResult RunSlam(const SlamRunOptions& options) {
     while (auto frame = sequence->Next()) {
       stamps.push_back(frame->timestamp);
       const FrameRecord& record = system.AddFrame(*frame);
-      spdlog::debug("frame {} ({}): {}, {} features, {} map inliers{}", frame->index, frame->name, ToString(record.state),
-                    record.features, record.inliers, record.keyframe ? ", keyframe" : "");
+      spdlog::debug("frame {} ({}): {}, {} features ({} with depth), {} map inliers{}", frame->index, frame->name,
+                    ToString(record.state), record.features, record.with_depth, record.inliers, record.keyframe ? ", keyframe" : "");
       if (record.relocalised) spdlog::info("frame {} ({}): relocalised", frame->index, frame->name);
       if (progress) progress->Advance();
     }

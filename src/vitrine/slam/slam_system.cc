@@ -41,8 +41,7 @@ struct SlamSystem::Impl {
       : info(i),
         options(o),
         tracker(i, o.tracker),
-        mapper(i, o.mapper, tracker.pyramid(), i.mode == SensorMode::kStereo ? i.baseline : o.tracker.rgbd_virtual_baseline,
-               tracker.close_depth()),
+        mapper(i, o.mapper, tracker.observation_model(), tracker.close_depth()),
         keyframes(static_cast<std::size_t>(o.keyframe_queue)),
         dense_frames(static_cast<std::size_t>(o.dense_queue)) {
     if (o.dense_enabled) dense = std::make_unique<DenseMapper>(i, o.dense);
@@ -63,6 +62,7 @@ struct SlamSystem::Impl {
       } catch (...) {
         mapper_error = std::current_exception();
       }
+      snapshots.Close();
       dense_frames.Close();
     });
     if (dense) {
@@ -112,6 +112,20 @@ const FrameRecord& SlamSystem::AddFrame(const InputFrame& frame) {
   if (s.mapper_error) std::rethrow_exception(s.mapper_error);
   if (!s.options.deterministic) {
     if (auto snapshot = s.snapshots.Take()) s.Receive(*snapshot);
+    // The tracker runs ahead of the mapper only while it still tracks the map it has well:
+    // when the last frame was lost or held few map points, it waits for the newest keyframe's
+    // snapshot (a bounded lag, never a map it has driven out of).
+    if (s.tracker.WaitingForMap() && !s.records.empty()) {
+      const FrameRecord& last = s.records.back();
+      if (last.state != TrackState::kOk || last.inliers < s.options.wait_for_map_below) {
+        while (s.tracker.WaitingForMap()) {
+          auto snapshot = s.snapshots.WaitTake();
+          if (!snapshot) break;  // the mapper stopped (its error is rethrown below)
+          s.Receive(*snapshot);
+        }
+        if (s.mapper_error) std::rethrow_exception(s.mapper_error);
+      }
+    }
   }
   std::optional<KeyframeMessage> keyframe;
   const TrackResult result = s.tracker.Track(frame, &keyframe);
@@ -131,6 +145,7 @@ const FrameRecord& SlamSystem::AddFrame(const InputFrame& frame) {
   record.keyframe = result.keyframe;
   record.relocalised = result.relocalised;
   record.features = result.features;
+  record.with_depth = result.with_depth;
   record.inliers = result.inliers;
   record.track_seconds = result.seconds;
   if (keyframe) {

@@ -30,6 +30,9 @@ struct SlamOptions {
   bool deterministic = false;  // one thread, fixed order
   int keyframe_queue = 4;      // bounded queue lengths
   int dense_queue = 8;
+  // Threads: the tracker waits for the mapper's answer to its newest keyframe when the last
+  // frame held fewer map inliers than this (or was lost).
+  int wait_for_map_below = 100;
   void Check() const;
 };
 
@@ -40,7 +43,7 @@ struct FrameRecord {
   int reference_keyframe = -1;
   Eigen::Isometry3d camera_from_reference = Eigen::Isometry3d::Identity();  // camera_from_world * world_from_keyframe
   bool keyframe = false, relocalised = false;
-  int features = 0, inliers = 0;
+  int features = 0, with_depth = 0, inliers = 0;
   double track_seconds = 0;
 };
 

@@ -7,6 +7,8 @@
 #include <map>
 #include <opencv2/imgproc.hpp>
 
+#include <spdlog/spdlog.h>
+
 #include "vitrine/core/error.h"
 #include "vitrine/slam/bundle_adjustment.h"
 #include "vitrine/slam/geometry.h"
@@ -20,6 +22,7 @@ void TrackerOptions::Check() const {
   problems.Require(rgbd_virtual_baseline > 0, "the RGB-D virtual baseline must be positive");
   problems.Require(close_depth_baselines > 0, "the close-depth threshold must be positive");
   problems.Require(max_rgbd_depth > 0, "--max-depth must be positive");
+  problems.Require(rgbd_depth_noise_scale > 0, "--depth-noise must be positive");
   problems.Require(min_tracked_inliers >= 10, "the tracked-inlier minimum must be at least 10");
   problems.Require(max_frames_between_keyframes >= 0, "the keyframe interval must not be negative");
   problems.Require(keyframe_reference_ratio > 0 && keyframe_reference_ratio < 1, "the keyframe reference ratio must be in (0, 1)");
@@ -66,6 +69,7 @@ struct Tracker::Impl {
   double baseline = 0;     // stereo: real; RGB-D: virtual
   double close_depth = 0;  // metres
   int max_frames = 30;
+  ObservationModel model;
   std::shared_ptr<const LocalMapSnapshot> map;
   TrackState state = TrackState::kNotInitialised;
   std::optional<LastFrame> last;
@@ -83,6 +87,10 @@ struct Tracker::Impl {
     baseline = info.mode == SensorMode::kStereo ? info.baseline : options.rgbd_virtual_baseline;
     close_depth = options.close_depth_baselines * baseline;
     max_frames = options.max_frames_between_keyframes;
+    model.pyramid = &pyramid;
+    model.rgbd = info.mode == SensorMode::kRgbd;
+    model.bf = info.camera.fx * baseline;
+    model.depth_noise_scale = options.rgbd_depth_noise_scale;
     if (max_frames <= 0) max_frames = 30;
   }
 
@@ -101,11 +109,7 @@ struct Tracker::Impl {
     std::vector<Observation> obs(keypoints.size());
     for (std::size_t i = 0; i < keypoints.size(); ++i) {
       const int k = keypoints[i];
-      obs[i].pose = 0;
-      obs[i].point = static_cast<int>(i);
-      obs[i].pixel = f.pixels[k];
-      obs[i].right_u = f.right_u[k];
-      obs[i].sigma2 = pyramid.sigma2[f.keypoints[k].octave];
+      obs[i] = model.Make(f, k, 0, static_cast<int>(i));
     }
     const PoseOnlyReport report = OptimisePose(pose, world, obs, info.camera, baseline);
     inliers = report.inliers;
@@ -155,7 +159,7 @@ struct Tracker::Impl {
       std::vector<Observation> obs(keypoints.size());
       for (std::size_t i = 0; i < keypoints.size(); ++i) {
         const int k = keypoints[i];
-        obs[i] = {0, static_cast<int>(i), f.pixels[k], f.right_u[k], pyramid.sigma2[f.keypoints[k].octave]};
+        obs[i] = model.Make(f, k, 0, static_cast<int>(i));
       }
       Eigen::Isometry3d candidate_pose = pose;
       const PoseOnlyReport report = OptimisePose(candidate_pose, world, obs, info.camera, baseline);
@@ -205,7 +209,7 @@ struct Tracker::Impl {
     std::vector<Observation> obs(keypoints.size());
     for (std::size_t i = 0; i < keypoints.size(); ++i) {
       const int k = keypoints[i];
-      obs[i] = {0, static_cast<int>(i), f.pixels[k], f.right_u[k], pyramid.sigma2[f.keypoints[k].octave]};
+      obs[i] = model.Make(f, k, 0, static_cast<int>(i));
     }
     const PoseOnlyReport report = OptimisePose(candidate, world, obs, info.camera, baseline);
     if (report.inliers < 15) return false;
@@ -281,7 +285,7 @@ struct Tracker::Impl {
     std::vector<Observation> obs(keypoints.size());
     for (std::size_t i = 0; i < keypoints.size(); ++i) {
       const int k = keypoints[i];
-      obs[i] = {0, static_cast<int>(i), f.pixels[k], f.right_u[k], pyramid.sigma2[f.keypoints[k].octave]};
+      obs[i] = model.Make(f, k, 0, static_cast<int>(i));
     }
     Eigen::Isometry3d candidate = pose;
     const PoseOnlyReport report = OptimisePose(candidate, world, obs, info.camera, baseline);
@@ -360,6 +364,7 @@ bool Tracker::WaitingForMap() const {
   return impl_->last_keyframe_id >= 0 && (!impl_->map || impl_->map->reference_keyframe < impl_->last_keyframe_id);
 }
 const ScalePyramid& Tracker::pyramid() const { return impl_->pyramid; }
+const ObservationModel& Tracker::observation_model() const { return impl_->model; }
 double Tracker::close_depth() const { return impl_->close_depth; }
 
 TrackResult Tracker::Track(const InputFrame& frame, std::optional<KeyframeMessage>* keyframe) {
@@ -372,6 +377,7 @@ TrackResult Tracker::Track(const InputFrame& frame, std::optional<KeyframeMessag
   const std::shared_ptr<const FrameFeatures> features = s.Extract(frame);
   const FrameFeatures& f = *features;
   result.features = static_cast<int>(f.size());
+  for (float z : f.depth) result.with_depth += z > 0;
   std::vector<int> match_point(f.size(), -1);
   std::vector<Eigen::Vector3d> match_world(f.size(), Eigen::Vector3d::Zero());
   std::vector<char> matched(f.size(), 0);
@@ -391,8 +397,13 @@ TrackResult Tracker::Track(const InputFrame& frame, std::optional<KeyframeMessag
     bool ok = false;
     if (s.state == TrackState::kOk) {
       Eigen::Isometry3d predicted = s.has_velocity ? Eigen::Isometry3d(s.velocity * s.last->camera_from_world) : s.last->camera_from_world;
-      ok = s.TrackLastFrame(f, predicted, match_point, match_world, matched) >= 10;
-      if (ok) pose = predicted;
+      // Without a velocity (the first frames) the reference keyframe is matched by descriptor
+      // first, as ORB-SLAM's TrackReferenceKeyFrame; otherwise the motion model.
+      if (s.has_velocity) {
+        const int last_inliers = s.TrackLastFrame(f, predicted, match_point, match_world, matched);
+        ok = last_inliers >= 20;
+        if (ok) pose = predicted;
+      }
       if (!ok && s.map) {
         std::fill(matched.begin(), matched.end(), 0);
         std::fill(match_point.begin(), match_point.end(), -1);

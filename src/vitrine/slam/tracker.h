@@ -14,6 +14,7 @@
 
 #include "vitrine/slam/features.h"
 #include "vitrine/slam/map.h"
+#include "vitrine/slam/matching.h"
 #include "vitrine/slam/sequence.h"
 
 namespace vitrine::slam {
@@ -23,6 +24,7 @@ struct TrackerOptions {
   double rgbd_virtual_baseline = 0.08;  // metres (RGB-D: right_u = u - fx * b / z)
   double close_depth_baselines = 40;    // depths under this many baselines are "close" (reliable)
   double max_rgbd_depth = 6.0;          // metres; farther RGB-D depth is ignored
+  double rgbd_depth_noise_scale = 3.0;  // times the Kinect depth-noise model in the disparity residual
   int min_tracked_inliers = 30;         // local-map inliers for the frame to count as tracked
   int max_frames_between_keyframes = 0;  // 0: the frame rate (one keyframe a second at least)
   double keyframe_reference_ratio = 0.75;
@@ -38,7 +40,7 @@ struct TrackResult {
   double timestamp = 0;
   TrackState state = TrackState::kNotInitialised;
   Eigen::Isometry3d camera_from_world = Eigen::Isometry3d::Identity();
-  int features = 0, matches = 0, inliers = 0;
+  int features = 0, with_depth = 0, matches = 0, inliers = 0;
   bool keyframe = false, relocalised = false;
   int reference_keyframe = -1;  // the keyframe the pose is kept relative to
   double seconds = 0;           // tracking time of this frame (wall)
@@ -59,6 +61,7 @@ class Tracker {
   // True while the tracker waits for the snapshot holding its newest keyframe.
   bool WaitingForMap() const;
   const ScalePyramid& pyramid() const;
+  const ObservationModel& observation_model() const;
   double close_depth() const;
 
  private:
