@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <limits>
 #include <memory>
 
 #include "commands.h"
@@ -24,6 +25,7 @@
 #include "vitrine/cloud/texture_atlas.h"
 #include "vitrine/cloud/tsdf.h"
 #include "vitrine/cloud/voxel_map.h"
+#include "vitrine/slam/slam_run.h"
 #include "vitrine/survey/analysis.h"
 #include "vitrine/survey/charts.h"
 #include "vitrine/survey/questionnaire.h"
@@ -42,6 +44,7 @@ struct DemoArgs {
   std::uint64_t seed = 1;
   int threads = 0;
   int frames = 24;
+  int slam_frames = 120;
 };
 
 double Ms(std::chrono::steady_clock::time_point since) {
@@ -51,7 +54,7 @@ double Ms(std::chrono::steady_clock::time_point since) {
 void RunDemo(const DemoArgs& args) {
   const fs::path out(args.output);
   EnsureDirectory(out);
-  Progress progress("demo", 6);
+  Progress progress("demo", 7);
 
   // 1. Synthetic gallery with exact ground truth (same layout as the shared Middlebury scenes).
   auto t0 = std::chrono::steady_clock::now();
@@ -166,6 +169,52 @@ void RunDemo(const DemoArgs& args) {
   survey::WriteReportFiles(survey_report, out / "survey");
   survey::WriteDistributionCharts(survey_report, out / "survey");
   progress.Advance();
+
+  // 7. SLAM: a hand-held RGB-D walk through the gallery, tracked without its poses; the dense
+  //    map and mesh come from SLAM's keyframes; ATE against the renderer's exact poses.
+  t0 = std::chrono::steady_clock::now();
+  synth::SequenceOptions walk;
+  walk.frames = args.slam_frames;
+  walk.trajectory = synth::TrajectoryKind::kHandheld;
+  walk.width = 320;
+  walk.height = 240;
+  walk.focal = 262.5;
+  walk.seed = args.seed;
+  walk.render.threads = args.threads;
+  // Rendered frame by frame as SLAM asks for them (nothing read back from disk).
+  const Trajectory walk_truth = synth::MakeTrajectory(scene, walk);
+  slam::SequenceInfo walk_info;
+  walk_info.kind = slam::DatasetKind::kSynth;
+  walk_info.mode = slam::SensorMode::kRgbd;
+  walk_info.camera = synth::SequenceCamera(walk);
+  walk_info.ground_truth = walk_truth;
+  walk_info.frame_count = static_cast<int>(walk_truth.size());
+  walk_info.description = fmt::format("rendered hand-held walk, {} frames, {}x{}", walk_truth.size(), walk.width, walk.height);
+  int walk_next = 0;
+  auto walk_sequence = slam::MakeSequence(walk_info, [&]() -> std::optional<slam::InputFrame> {
+    if (walk_next >= static_cast<int>(walk_truth.size())) return std::nullopt;
+    const int i = walk_next++;
+    synth::SequenceFrame rendered = synth::RenderSequenceFrame(scene, walk, walk_truth[i], i);
+    slam::InputFrame frame;
+    frame.index = i;
+    frame.timestamp = walk_truth[i].timestamp;
+    frame.name = fmt::format("frame {}", i);
+    frame.image = rendered.rgb;
+    cv::Mat depth = rendered.depth.clone();
+    depth.setTo(0, depth != depth);                          // NaN -> none
+    depth.setTo(0, depth == std::numeric_limits<float>::infinity());
+    frame.depth = depth;
+    return frame;
+  });
+  slam::SlamRunOptions slam_options;
+  slam_options.slam.deterministic = true;
+  slam_options.output = out / "slam";
+  slam_options.mesh = true;
+  slam_options.mesh_voxel = 0.02;
+  slam_options.progress = false;
+  const slam::SlamRunResult slam_result = slam::RunSlam(slam_options, std::move(walk_sequence));
+  const double slam_ms = Ms(t0);
+  progress.Advance();
   progress.Finish();
 
   std::printf("\nVitrine demo: synthetic gallery %dx%d, disparities [0, %d)\n\n", args.width, args.height, pair.max_disp);
@@ -176,6 +225,8 @@ void RunDemo(const DemoArgs& args) {
   }
   std::printf("\nTSDF fusion of %zu rendered frames (2 cm voxels, person masked out): %zu triangles, %.0f ms\n",
               trajectory.size(), mesh.triangles.size(), fuse_ms);
+  std::printf("\nSLAM of a %d-frame hand-held RGB-D walk (320x240, poses not used), %.0f ms with rendering:\n%s",
+              args.slam_frames, slam_ms, slam::FormatSlamSummary(slam_result).c_str());
   std::printf("\n%s", survey::FormatReportTable(survey_report).c_str());
   std::printf("\noutputs in %s:\n", out.string().c_str());
   std::printf("  scene/                 left.png right.png gt.pfm nonocc.png calib.yaml meta.json (exact ground truth)\n");
@@ -189,6 +240,7 @@ void RunDemo(const DemoArgs& args) {
   std::printf("  room_textured.glb      the same mesh textured from %zu of the frames (atlas %dx%d, %.0f %% of the surface)\n",
               texture_views.size(), textured.atlas.cols, textured.atlas.rows, 100 * textured.stats.textured_fraction);
   std::printf("  survey/                MOS / Cronbach's alpha tables (csv, json) and distribution charts (svg, png)\n");
+  std::printf("  slam/                  trajectory.txt keyframes.txt dense_map.ply/.glb mesh.ply/.glb trajectory.png summary.json\n");
 }
 
 }  // namespace
@@ -198,6 +250,7 @@ void RegisterDemoCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("demo", "Run the main job on built-in synthetic data (no external data needed)");
   cmd->add_option("-o,--output", args->output, "Output folder")->capture_default_str();
   cmd->add_option("--width", args->width, "Image width")->capture_default_str();
+  cmd->add_option("--slam-frames", args->slam_frames, "Frames of the SLAM walk")->capture_default_str();
   cmd->add_option("--height", args->height, "Image height")->capture_default_str();
   cmd->add_option("--max-disp", args->max_disp, "Disparity search range")->capture_default_str();
   cmd->add_option("--seed", args->seed, "Scene seed")->capture_default_str();

@@ -173,6 +173,17 @@ void OrbExtractor::Extract(const cv::Mat& grey, std::vector<cv::KeyPoint>& keypo
       if (!any) break;
     }
     const double scale = pyramid_.scale[level];
+    if (options_.subpixel && !level_points.empty()) {
+      // Corner positions to a fraction of a pixel (FAST gives whole pixels of the level).
+      std::vector<cv::Point2f> corners(level_points.size());
+      for (std::size_t i = 0; i < corners.size(); ++i) corners[i] = level_points[i].pt;
+      cv::cornerSubPix(image, corners, cv::Size(2, 2), cv::Size(-1, -1),
+                       cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 10, 0.01));
+      for (std::size_t i = 0; i < corners.size(); ++i) {
+        const cv::Point2f d = corners[i] - level_points[i].pt;
+        if (d.x * d.x + d.y * d.y <= 1.0f) level_points[i].pt = corners[i];  // a corner, not a drift along an edge
+      }
+    }
     for (auto& kp : level_points) {
       kp.angle = IcAngle(image, kp.pt, impl_->umax);
       kp.octave = level;

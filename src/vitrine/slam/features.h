@@ -18,6 +18,7 @@ struct FeatureOptions {
   int fast_threshold = 20;    // FAST threshold; cells without corners retry with min_fast_threshold
   int min_fast_threshold = 7;
   int cell_size = 32;         // pixels (level 0) of the distribution grid
+  bool subpixel = true;       // refine corners to a fraction of a pixel (cv::cornerSubPix)
   void Check() const;
 };
 

@@ -16,7 +16,10 @@
 //                       (v1 readers skip sections with other tags)
 //     24 + P   uint64   FNV-1a 64 of bytes [0, 24 + P)
 // Every count is checked against the bytes left before anything is allocated, and the map is
-// checked for consistency (ids, observations both ways, finite poses) before it is returned.
+// checked for consistency (ids increasing and below the next ids, observations both ways,
+// finite values, rotations) before anything big is built. Limits against hostile files: at
+// most 10,000 keyframes (each loaded keyframe's search grid takes ~75 KB) and at most 20
+// million covisible keyframe pairs.
 #include <cstdint>
 #include <string>
 #include <string_view>

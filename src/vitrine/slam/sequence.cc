@@ -80,6 +80,24 @@ void SequenceOptions::Check() const {
   if (kind == DatasetKind::kComposite) composite.Check();
 }
 
+namespace {
+class CallbackSequence : public Sequence {
+ public:
+  CallbackSequence(SequenceInfo info, std::function<std::optional<InputFrame>()> next)
+      : info_(std::move(info)), next_(std::move(next)) {}
+  const SequenceInfo& info() const override { return info_; }
+  std::optional<InputFrame> Next() override { return next_(); }
+
+ private:
+  SequenceInfo info_;
+  std::function<std::optional<InputFrame>()> next_;
+};
+}  // namespace
+
+std::unique_ptr<Sequence> MakeSequence(SequenceInfo info, std::function<std::optional<InputFrame>()> next) {
+  return std::make_unique<CallbackSequence>(std::move(info), std::move(next));
+}
+
 std::unique_ptr<Sequence> OpenSequence(const SequenceOptions& options) {
   options.Check();
   switch (options.kind) {

@@ -10,6 +10,7 @@
 // images). Frames listed but absent on disk are skipped with one warning giving the count;
 // an unreadable or wrong-sized image is an InputError naming the file.
 #include <Eigen/Geometry>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -88,5 +89,8 @@ class Sequence {
 // InputError naming the file for malformed lists (also timestamps out of order), a missing
 // calibration, a calibration that does not fit the images, or no frames at all.
 std::unique_ptr<Sequence> OpenSequence(const SequenceOptions& options);
+
+// A sequence whose frames come from `next` (nullopt ends it), e.g. frames rendered in memory.
+std::unique_ptr<Sequence> MakeSequence(SequenceInfo info, std::function<std::optional<InputFrame>()> next);
 
 }  // namespace vitrine::slam

@@ -18,6 +18,10 @@ namespace vitrine::slam {
 
 void SlamRunOptions::Check() const {
   sequence.Check();
+  CheckOutputs();
+}
+
+void SlamRunOptions::CheckOutputs() const {
   slam.Check();
   ProblemList problems("slam options");
   problems.Require(!output.empty(), "-o (output folder) is required");
@@ -52,7 +56,12 @@ Trajectory ToOriginalCamera(const Trajectory& trajectory, const Eigen::Isometry3
 
 SlamRunResult RunSlam(const SlamRunOptions& options) {
   options.Check();
-  std::unique_ptr<Sequence> sequence = OpenSequence(options.sequence);
+  return RunSlam(options, OpenSequence(options.sequence));
+}
+
+SlamRunResult RunSlam(const SlamRunOptions& options, std::unique_ptr<Sequence> sequence) {
+  options.CheckOutputs();
+  const std::string source = sequence->info().description;
   SlamRunResult result;
   result.info = sequence->info();
   spdlog::info("SLAM on {} ({} mode{})", result.info.description, ToString(result.info.mode),
@@ -73,7 +82,7 @@ SlamRunResult RunSlam(const SlamRunOptions& options) {
       if (progress) progress->Advance();
     }
   }
-  if (stamps.empty()) throw InputError(options.sequence.path.string(), "no frames were read");
+  if (stamps.empty()) throw InputError(source, "no frames were read");
   system.Finish();
   result.summary = system.Summary();
   {
@@ -82,7 +91,7 @@ SlamRunResult RunSlam(const SlamRunOptions& options) {
   }
   const Eigen::Isometry3d& rectified_from_camera = result.info.rectified_from_camera;
   result.trajectory = ToOriginalCamera(CompleteTrajectory(stamps, system.FrameTrajectory()), rectified_from_camera);
-  if (result.trajectory.empty()) throw InputError(options.sequence.path.string(), "no frame could be tracked (too little texture or depth)");
+  if (result.trajectory.empty()) throw InputError(source, "no frame could be tracked (too little texture or depth)");
   const Trajectory keyframes = ToOriginalCamera(system.KeyframeTrajectory(), rectified_from_camera);
 
   const fs::path& out = options.output;

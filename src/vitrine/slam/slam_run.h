@@ -25,7 +25,8 @@ struct SlamRunOptions {
   bool mesh = false;          // --mesh
   double mesh_voxel = 0;      // 0: from the scene (1 cm RGB-D, 2 cm stereo)
   bool progress = true;
-  void Check() const;
+  void Check() const;         // all options
+  void CheckOutputs() const;  // all but the sequence's
 };
 
 struct SlamRunResult {
@@ -37,6 +38,8 @@ struct SlamRunResult {
 };
 
 SlamRunResult RunSlam(const SlamRunOptions& options);
+// The same on a sequence given by the caller (options.sequence is not used).
+SlamRunResult RunSlam(const SlamRunOptions& options, std::unique_ptr<Sequence> sequence);
 
 // The summary table (frames tracked, keyframes, loops, ms per frame per thread, ATE).
 std::string FormatSlamSummary(const SlamRunResult& result);

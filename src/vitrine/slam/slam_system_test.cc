@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <unordered_map>
 #include <vector>
 
@@ -30,11 +31,12 @@ using vitrine::testing::TempDir;
 struct SynthSequence {
   TempDir dir{"vitrine_slam_system"};
   synth::SequenceOptions options;
-  explicit SynthSequence(synth::TrajectoryKind trajectory, bool stereo, int frames = 60) {
+  explicit SynthSequence(synth::TrajectoryKind trajectory, bool stereo, int frames = 60, bool shadows = true, int width = 320) {
+    options.render.shadows = shadows;
     options.frames = frames;
-    options.width = 320;
-    options.height = 240;
-    options.focal = 260;
+    options.width = width;
+    options.height = width * 3 / 4;
+    options.focal = width * 0.8;
     options.trajectory = trajectory;
     options.stereo = stereo;
     options.baseline = 0.1;
@@ -109,24 +111,101 @@ double StandingStillAte(const Trajectory& gt) {
   return std::sqrt(sum / static_cast<double>(gt.size()));
 }
 
+TEST(SlamExplore, HandheldRgbd) {
+  SynthSequence seq(synth::TrajectoryKind::kHandheld, false, 60, false, 320);
+  Loaded in = Load(seq.Input(SensorMode::kRgbd));
+  SlamOptions o;
+  o.deterministic = true;
+  o.dense_enabled = false;
+  SlamSystem system(in.info, o);
+  for (const InputFrame& f : in.frames) {
+    const FrameRecord& r = system.AddFrame(f);
+    int valid = 0;
+    for (int v = 0; v < f.depth.rows; ++v) for (int u = 0; u < f.depth.cols; ++u) valid += f.depth.at<float>(v, u) > 0 && f.depth.at<float>(v, u) < 6;
+    std::printf("frame %d: %s features %d depth %d inliers %d kf %d ref %d valid-depth px %d\n", r.frame_index, ToString(r.state).c_str(), r.features, r.with_depth, r.inliers, r.keyframe, r.reference_keyframe, valid);
+  }
+  system.Finish();
+  std::printf("map points %d created %d\n", system.mapper_stats().points, system.mapper_stats().points_created);
+  OrbExtractor ex;
+  for (int i : {0, 5, 9}) {
+    FrameFeatures f = ExtractRgbdFeatures(ex, in.frames[i].image, in.frames[i].depth, in.info.camera, {}, 0.08, 6.0);
+    int close = 0, depth = 0;
+    for (float z : f.depth) close += z > 0 && z < 3.2f, depth += z > 0;
+    std::printf("frame %d: %zu features, %d with depth, %d close (< 3.2 m)\n", i, f.size(), depth, close);
+  }
+}
+
+TEST(SlamExplore, RenderTime) {
+  for (bool shadows : {true, false}) {
+    for (int width : {320, 256}) {
+      auto t0 = std::chrono::steady_clock::now();
+      SynthSequence seq(synth::TrajectoryKind::kOrbit, false, 30, shadows, width);
+      std::printf("render mono 30 frames shadows %d width %d: %.2f s\n", shadows, width, Seconds(t0));
+    }
+  }
+}
+
+// How far points lie from the rendered surfaces: the smallest depth difference, over the
+// frames that see a point, between the point and the renderer's depth at its pixel.
+class TruthDepth {
+ public:
+  explicit TruthDepth(const Loaded& in) : in_(in) {}
+  double Residual(const Eigen::Vector3d& world) const {
+    double best = std::numeric_limits<double>::infinity();
+    const PinholeCamera& cam = in_.info.camera;
+    for (std::size_t i = 0; i < in_.frames.size(); ++i) {
+      const Eigen::Vector3d p = (*in_.info.ground_truth)[i].world_from_camera.inverse() * world;
+      if (p.z() < 0.05) continue;
+      const Eigen::Vector2d px = cam.Project(p);
+      const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
+      if (u < 0 || v < 0 || u >= cam.width || v >= cam.height) continue;
+      const float d = in_.frames[i].depth.at<float>(v, u);
+      if (d > 0) best = std::min(best, std::abs(p.z() - d));
+    }
+    return best;
+  }
+  // Fraction of `points` within `tolerance` of the rendered surfaces.
+  double FractionWithin(const std::vector<Eigen::Vector3f>& points, double tolerance) const {
+    std::size_t near = 0;
+    for (const auto& p : points) near += Residual(p.cast<double>()) <= tolerance;
+    return points.empty() ? 0 : static_cast<double>(near) / static_cast<double>(points.size());
+  }
+
+ private:
+  const Loaded& in_;
+};
+
+// The dense points in the truth's world frame (the trajectory alignment applied).
+std::vector<Eigen::Vector3f> InTruthFrame(const cloud::PointCloud& dense, const eval::Sim3& alignment) {
+  std::vector<Eigen::Vector3f> out;
+  out.reserve(dense.size());
+  for (const auto& p : dense.points) out.push_back(alignment.Apply(p.cast<double>()).cast<float>());
+  return out;
+}
+
 TEST(SlamExplore, Measure) {
-  for (auto kind : {synth::TrajectoryKind::kHandheld, synth::TrajectoryKind::kOrbit}) {
+  for (int width : {320, 256}) {
     auto t0 = std::chrono::steady_clock::now();
-    SynthSequence seq(kind, true, 60);
-    std::printf("render %s: %.2f s\n", synth::ToString(kind).c_str(), Seconds(t0));
+    SynthSequence seq(synth::TrajectoryKind::kOrbit, true, 60, false, width);
+    std::printf("render %d: %.2f s\n", width, Seconds(t0));
     for (SensorMode mode : {SensorMode::kRgbd, SensorMode::kStereo}) {
-      t0 = std::chrono::steady_clock::now();
       Loaded in = Load(seq.Input(mode));
-      std::printf("load %.2f s\n", Seconds(t0));
+      Loaded truth_in = Load(seq.Input(SensorMode::kRgbd));
+      t0 = std::chrono::steady_clock::now();
+      TruthDepth truth(truth_in);
+      std::printf("truth %.2f s\n", Seconds(t0));
       for (bool det : {true, false}) {
         t0 = std::chrono::steady_clock::now();
         SlamOutcome r = RunSystem(in, det, true);
         const double s = Seconds(t0);
         auto e = Evaluate(in.info, r.trajectory);
-        std::printf("%s %s %s: %.2f s, tracked %d/%d lost %d kf %d, ATE %.5f m (path %.2f), dense %zu\n",
-                    synth::ToString(kind).c_str(), ToString(mode).c_str(), det ? "det" : "thr", s, r.summary.tracked,
-                    r.summary.frames, r.summary.lost, r.summary.keyframes, e.ate.rmse, e.gt_path_length, r.dense.size());
-        std::printf("   standing-still ATE %.4f\n", StandingStillAte(*in.info.ground_truth));
+        auto pts = InTruthFrame(r.dense, e.alignment);
+        auto shifted = pts;
+        for (auto& p : shifted) p.z() += 0.05f;
+        std::printf("%d %s %s: %.2f s, tracked %d/%d lost %d kf %d, ATE %.5f m max %.5f (path %.2f), still %.3f, dense %zu: within 1cm %.3f 2cm %.3f shifted5cm 2cm %.3f\n",
+                    width, ToString(mode).c_str(), det ? "det" : "thr", s, r.summary.tracked,
+                    r.summary.frames, r.summary.lost, r.summary.keyframes, e.ate.rmse, e.ate.max, e.gt_path_length, StandingStillAte(*in.info.ground_truth), r.dense.size(),
+                    truth.FractionWithin(pts, 0.01), truth.FractionWithin(pts, 0.02), truth.FractionWithin(shifted, 0.02));
       }
     }
   }

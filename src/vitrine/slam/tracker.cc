@@ -86,6 +86,8 @@ struct Tracker::Impl {
         pyramid(o.features) {
     baseline = info.mode == SensorMode::kStereo ? info.baseline : options.rgbd_virtual_baseline;
     close_depth = options.close_depth_baselines * baseline;
+    // RGB-D depth is measured, not triangulated: reliable out to the sensor range used.
+    if (info.mode == SensorMode::kRgbd) close_depth = std::max(close_depth, options.max_rgbd_depth);
     max_frames = options.max_frames_between_keyframes;
     model.pyramid = &pyramid;
     model.rgbd = info.mode == SensorMode::kRgbd;
