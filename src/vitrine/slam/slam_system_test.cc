@@ -18,6 +18,7 @@
 #include "vitrine/core/image_io.h"
 #include "vitrine/eval/trajectory_metrics.h"
 #include "vitrine/slam/slam_run.h"
+#include "vitrine/slam/dense_mapper.h"
 #include "vitrine/synth/scene.h"
 #include "vitrine/synth/sequence.h"
 #include "vitrine/testing/test_utils.h"
@@ -164,6 +165,25 @@ class TruthDepth {
     }
     return best;
   }
+  double FractionWithinRelative(const std::vector<Eigen::Vector3f>& points, double fraction) const {
+    std::size_t near = 0;
+    for (const auto& p : points) near += RelativeResidual(p.cast<double>()) <= fraction;
+    return points.empty() ? 0 : static_cast<double>(near) / static_cast<double>(points.size());
+  }
+  double RelativeResidual(const Eigen::Vector3d& world) const {
+    double best = std::numeric_limits<double>::infinity();
+    const PinholeCamera& cam = in_.info.camera;
+    for (std::size_t i = 0; i < in_.frames.size(); ++i) {
+      const Eigen::Vector3d p = (*in_.info.ground_truth)[i].world_from_camera.inverse() * world;
+      if (p.z() < 0.05) continue;
+      const Eigen::Vector2d px = cam.Project(p);
+      const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
+      if (u < 0 || v < 0 || u >= cam.width || v >= cam.height) continue;
+      const float d = in_.frames[i].depth.at<float>(v, u);
+      if (d > 0) best = std::min(best, std::abs(p.z() - d) / d);
+    }
+    return best;
+  }
   // Fraction of `points` within `tolerance` of the rendered surfaces.
   double FractionWithin(const std::vector<Eigen::Vector3f>& points, double tolerance) const {
     std::size_t near = 0;
@@ -183,6 +203,81 @@ std::vector<Eigen::Vector3f> InTruthFrame(const cloud::PointCloud& dense, const 
   return out;
 }
 
+TEST(SlamExplore, StereoDenseDepth) {
+  for (int width : {320, 256}) {
+    SynthSequence seq(synth::TrajectoryKind::kOrbit, true, 3, false, width);
+    Loaded st = Load(seq.Input(SensorMode::kStereo));
+    Loaded rg = Load(seq.Input(SensorMode::kRgbd));
+    DenseMapper dense(st.info, {});
+    KeyframeImages images;
+    images.color = st.frames[1].image;
+    images.right = st.frames[1].right;
+    cv::Mat depth, color, mask;
+    dense.DepthOf(images, depth, color, mask);
+    const cv::Mat& truth = rg.frames[1].depth;
+    int valid = 0, within2 = 0, within5pc = 0, truth_valid = 0;
+    std::vector<double> errs;
+    for (int v = 0; v < depth.rows; ++v)
+      for (int u = 0; u < depth.cols; ++u) {
+        const float z = depth.at<float>(v, u), t = truth.at<float>(v, u);
+        truth_valid += t > 0;
+        if (!(z > 0) || !(t > 0)) continue;
+        ++valid;
+        within2 += std::abs(z - t) < 0.02;
+        within5pc += std::abs(z - t) < 0.05 * t;
+        errs.push_back(z - t);
+      }
+    std::sort(errs.begin(), errs.end());
+    std::printf("width %d baseline %.3f fx %.1f: valid %d of %d truth, within 2 cm %.3f, within 5%% %.3f, median err %.4f, p10 %.4f p90 %.4f\n", width, st.info.baseline, st.info.camera.fx, valid, truth_valid,
+                double(within2) / valid, double(within5pc) / valid, errs[errs.size() / 2], errs[errs.size() / 10], errs[errs.size() * 9 / 10]);
+  }
+}
+
+TEST(SlamExplore, StereoKeyframes) {
+  SynthSequence seq(synth::TrajectoryKind::kOrbit, true, 60, false, 256);
+  Loaded st = Load(seq.Input(SensorMode::kStereo));
+  Loaded rg = Load(seq.Input(SensorMode::kRgbd));
+  SlamOptions o;
+  o.deterministic = true;
+  SlamSystem system(st.info, o);
+  for (const InputFrame& f : st.frames) system.AddFrame(f);
+  system.Finish();
+  auto e = Evaluate(st.info, system.FrameTrajectory());
+  std::printf("ATE %.4f\n", e.ate.rmse);
+  for (auto align : {eval::TrajectoryAlignment::kSim3, eval::TrajectoryAlignment::kOrigin}) {
+    eval::TrajectoryEvalOptions eo;
+    eo.align = align;
+    auto r = eval::EvaluateTrajectory(*st.info.ground_truth, system.FrameTrajectory(), eo, "gt", "est");
+    std::printf("align %s: ATE %.4f scale %.4f rpe rot %.3f deg\n", eval::TrajectoryAlignmentName(align).c_str(), r.ate.rmse, r.alignment.scale, r.rpe_rot_deg.rmse);
+  }
+  const Trajectory kfs = system.KeyframeTrajectory();
+  std::size_t k = 0;
+  TruthDepth truth(rg);
+  system.ForEachKeyframeDepth([&](const Eigen::Isometry3d& pose, const cv::Mat& depth, const cv::Mat&, const cv::Mat&) {
+    const double t = kfs[k++].timestamp;
+    std::size_t i = 0;
+    while (std::abs(rg.frames[i].timestamp - t) > 1e-6) ++i;
+    const cv::Mat& gt = rg.frames[i].depth;
+    int valid = 0, within = 0, close = 0;
+    std::vector<Eigen::Vector3f> pts;
+    for (int v = 0; v < depth.rows; v += 2)
+      for (int u = 0; u < depth.cols; u += 2) {
+        const float z = depth.at<float>(v, u), g = gt.at<float>(v, u);
+        if (!(z > 0.1 && z < 4) || !(g > 0)) continue;
+        ++valid;
+        within += std::abs(z - g) < 0.05 * g;
+        pts.push_back((pose * st.info.camera.Backproject(u, v, z)).cast<float>());
+      }
+    auto aligned = InTruthFrame(cloud::PointCloud{pts, {}, {}}, e.alignment);
+    const Eigen::Isometry3d est = Eigen::Translation3d(e.alignment.translation) * Eigen::Isometry3d(e.alignment.rotation) * pose;
+    const Eigen::Isometry3d& g = (*rg.info.ground_truth)[i].world_from_camera;
+    const Eigen::Isometry3d d = g.inverse() * est;
+    std::printf("kf frame %zu: depth within 5%% %.3f (%d), world within 2 cm %.3f, pose err %.4f m %.3f deg\n", i, double(within) / valid, valid,
+                truth.FractionWithin(aligned, 0.02), d.translation().norm(), Eigen::AngleAxisd(d.linear()).angle() * 180 / M_PI);
+    (void)close;
+  });
+}
+
 TEST(SlamExplore, Measure) {
   for (int width : {320, 256}) {
     auto t0 = std::chrono::steady_clock::now();
@@ -199,13 +294,17 @@ TEST(SlamExplore, Measure) {
         SlamOutcome r = RunSystem(in, det, true);
         const double s = Seconds(t0);
         auto e = Evaluate(in.info, r.trajectory);
-        auto pts = InTruthFrame(r.dense, e.alignment);
+        eval::TrajectoryEvalOptions eo;
+        eo.align = eval::TrajectoryAlignment::kOrigin;
+        auto origin = eval::EvaluateTrajectory(*in.info.ground_truth, r.trajectory, eo, "gt", "est");
+        auto pts = InTruthFrame(r.dense, origin.alignment);
         auto shifted = pts;
         for (auto& p : shifted) p.z() += 0.05f;
-        std::printf("%d %s %s: %.2f s, tracked %d/%d lost %d kf %d, ATE %.5f m max %.5f (path %.2f), still %.3f, dense %zu: within 1cm %.3f 2cm %.3f shifted5cm 2cm %.3f\n",
+        std::printf("%d %s %s: %.2f s, tracked %d/%d lost %d kf %d, ATE %.5f m max %.5f (path %.2f), still %.3f, origin ATE %.4f, dense %zu: within 1cm %.3f 2cm %.3f shifted5cm 2cm %.3f\n",
                     width, ToString(mode).c_str(), det ? "det" : "thr", s, r.summary.tracked,
-                    r.summary.frames, r.summary.lost, r.summary.keyframes, e.ate.rmse, e.ate.max, e.gt_path_length, StandingStillAte(*in.info.ground_truth), r.dense.size(),
+                    r.summary.frames, r.summary.lost, r.summary.keyframes, e.ate.rmse, e.ate.max, e.gt_path_length, StandingStillAte(*in.info.ground_truth), origin.ate.rmse, r.dense.size(),
                     truth.FractionWithin(pts, 0.01), truth.FractionWithin(pts, 0.02), truth.FractionWithin(shifted, 0.02));
+        std::printf("    relative 3%%: %.3f shifted %.3f\n", truth.FractionWithinRelative(pts, 0.03), truth.FractionWithinRelative(shifted, 0.03));
       }
     }
   }
