@@ -610,6 +610,8 @@ TEST(MapFile, MapOfASlamRunRoundTrips) {
   so.width = 320;
   so.height = 240;
   so.focal = 260;
+  so.render.shadows = false;
+  so.fps = 5;  // wide steps: the view changes enough for new keyframes
   synth::SceneOptions scene;
   scene.seed = 3;
   synth::WriteSequence(dir / "seq", synth::MakeScene(scene), so);
@@ -622,11 +624,12 @@ TEST(MapFile, MapOfASlamRunRoundTrips) {
   options.deterministic = true;
   options.dense_enabled = false;
   options.tracker.features.features = 500;
+  options.tracker.max_frames_between_keyframes = 3;  // several keyframes in 12 frames
   SlamSystem system(sequence->info(), options);
   while (auto frame = sequence->Next()) system.AddFrame(*frame);
   system.Finish();
   const Map& map = system.map();
-  ASSERT_GE(map.keyframes().size(), 2u);
+  ASSERT_GE(map.keyframes().size(), 3u);
   ASSERT_GE(map.points().size(), 100u);
   const MapFileInfo info = MakeMapFileInfo(sequence->info(), options.tracker.features, options.tracker.rgbd_virtual_baseline);
   EXPECT_EQ(info.camera.width, 320);

@@ -13,6 +13,7 @@
 #include "vitrine/core/image_io.h"
 #include "vitrine/core/progress.h"
 #include "vitrine/eval/trajectory_report.h"
+#include "vitrine/slam/map_io.h"
 
 namespace vitrine::slam {
 
@@ -98,6 +99,8 @@ SlamRunResult RunSlam(const SlamRunOptions& options, std::unique_ptr<Sequence> s
   EnsureDirectory(out);
   WriteTumTrajectory(out / "trajectory.txt", result.trajectory);
   WriteTumTrajectory(out / "keyframes.txt", keyframes);
+  WriteMap(out / "map.vslam", system.map(),
+           MakeMapFileInfo(result.info, options.slam.tracker.features, options.slam.tracker.rgbd_virtual_baseline));
   if (options.kitti_format) {
     Trajectory relative = result.trajectory;
     const Eigen::Isometry3d first_inverse = result.trajectory.front().world_from_camera.inverse();

@@ -3,6 +3,7 @@
 //   trajectory.txt        TUM format, one line per input frame
 //   trajectory_kitti.txt  (kitti_format) KITTI format, one line per input frame, first = identity
 //   keyframes.txt         TUM format, the keyframes' final poses
+//   map.vslam             the sparse map (slam/map_io.h: versioned, checksummed), for relocalisation
 //   dense_map.ply / .glb  the dense map (keyframes re-fused with their final poses)
 //   mesh.ply / mesh.glb   (mesh) TSDF mesh of the keyframes
 //   trajectory.png        top view against the ground truth (when the sequence has one)
