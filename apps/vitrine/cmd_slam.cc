@@ -17,7 +17,7 @@ namespace {
 struct SlamArgs {
   std::string dataset = "tum";
   std::string path, mode, associations, calib, intrinsics;
-  std::string output;
+  std::string output, map;
   double depth_scale = 5000;
   int first_frame = 0, max_frames = 0;
   int features = 1000;
@@ -56,6 +56,7 @@ void Run(const SlamArgs& a) {
   o.slam.deterministic = a.deterministic;
   o.slam.dense_enabled = !a.no_dense;
   o.output = a.output;
+  o.map = a.map;
   o.kitti_format = a.kitti;
   o.mesh = a.mesh;
   o.mesh_voxel = a.mesh_voxel;
@@ -93,6 +94,7 @@ void RegisterSlamCommand(CLI::App& app) {
   cmd->add_flag("--mesh", a->mesh, "Also write a TSDF mesh of the keyframes (mesh.ply, mesh.glb)");
   cmd->add_option("--mesh-voxel", a->mesh_voxel, "TSDF voxel [m] (0: 1 cm RGB-D, 2 cm stereo)")->capture_default_str();
   cmd->add_flag("--no-dense", a->no_dense, "Skip the dense-mapping thread");
+  cmd->add_option("--map", a->map, "A map.vslam of an earlier run: relocalise in that room and continue its map");
   cmd->add_option("-o,--output", a->output, "Output folder")->required();
   cmd->callback([a] { Run(*a); });
 }

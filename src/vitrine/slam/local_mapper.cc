@@ -258,12 +258,6 @@ struct LocalMapper::Impl {
   }
 
   std::shared_ptr<const LocalMapSnapshot> Snapshot(int kf_id) {
-    auto snap = std::make_shared<LocalMapSnapshot>();
-    const Keyframe* kf = map.FindKeyframe(kf_id);
-    snap->reference_keyframe = kf_id;
-    snap->reference_pose = kf->camera_from_world;
-    snap->reference_features = kf->features;
-    snap->reference_points = kf->points;
     std::vector<int> local = {kf_id};
     std::set<int> local_set = {kf_id};
     for (int n : map.BestCovisible(kf_id, options.snapshot_keyframes)) {
@@ -278,6 +272,25 @@ struct LocalMapper::Impl {
     for (int k = kf_id - 1; k >= 0 && k >= kf_id - 5; --k) {
       if (map.FindKeyframe(k) && local_set.insert(k).second) local.push_back(k);
     }
+    return SnapshotOf(kf_id, local, 10);
+  }
+
+  // Every keyframe and point, all keyframes offered for relocalisation (a reloaded map).
+  std::shared_ptr<const LocalMapSnapshot> WholeSnapshot() {
+    std::vector<int> all;
+    for (const auto& [id, kf] : map.keyframes()) all.push_back(id);
+    std::sort(all.begin(), all.end(), std::greater<int>());
+    if (all.empty()) return std::make_shared<LocalMapSnapshot>();
+    return SnapshotOf(all.front(), all, static_cast<int>(all.size()));
+  }
+
+  std::shared_ptr<const LocalMapSnapshot> SnapshotOf(int kf_id, const std::vector<int>& local, int relocalisation_views) {
+    auto snap = std::make_shared<LocalMapSnapshot>();
+    const Keyframe* kf = map.FindKeyframe(kf_id);
+    snap->reference_keyframe = kf_id;
+    snap->reference_pose = kf->camera_from_world;
+    snap->reference_features = kf->features;
+    snap->reference_points = kf->points;
     std::set<int> seen;
     for (int k : local) {
       const Keyframe* other = map.FindKeyframe(k);
@@ -300,7 +313,7 @@ struct LocalMapper::Impl {
     std::vector<int> by_recency = local;
     std::sort(by_recency.begin(), by_recency.end(), std::greater<int>());
     for (int k : by_recency) {
-      if (snap->keyframes.size() >= 10) break;
+      if (static_cast<int>(snap->keyframes.size()) >= relocalisation_views) break;
       const Keyframe* other = map.FindKeyframe(k);
       snap->keyframes.push_back({k, other->camera_from_world, other->features, other->points});
     }
@@ -318,6 +331,14 @@ LocalMapper::LocalMapper(const SequenceInfo& info, const LocalMapperOptions& opt
 LocalMapper::~LocalMapper() = default;
 const Map& LocalMapper::map() const { return impl_->map; }
 const MapperStats& LocalMapper::stats() const { return impl_->stats; }
+
+std::shared_ptr<const LocalMapSnapshot> LocalMapper::Adopt(Map map) {
+  impl_->map = std::move(map);
+  impl_->recent_points.clear();
+  impl_->stats.keyframes = static_cast<int>(impl_->map.keyframes().size());
+  impl_->stats.points = static_cast<int>(impl_->map.points().size());
+  return impl_->WholeSnapshot();
+}
 
 std::shared_ptr<const LocalMapSnapshot> LocalMapper::Process(const KeyframeMessage& message) {
   Impl& s = *impl_;

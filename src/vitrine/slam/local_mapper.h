@@ -36,6 +36,8 @@ class LocalMapper {
   LocalMapper& operator=(const LocalMapper&) = delete;
 
   std::shared_ptr<const LocalMapSnapshot> Process(const KeyframeMessage& message);
+  // Continues a reloaded map (before any Process); returns a snapshot of all of it.
+  std::shared_ptr<const LocalMapSnapshot> Adopt(Map map);
   const Map& map() const;
   const MapperStats& stats() const;
 

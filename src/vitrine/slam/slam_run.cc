@@ -53,6 +53,30 @@ Trajectory ToOriginalCamera(const Trajectory& trajectory, const Eigen::Isometry3
   return out;
 }
 
+// A reloaded map must come from the same camera and feature pyramid as the sequence.
+void CheckMapFits(const MapFileInfo& map, const SequenceInfo& sequence, const SlamOptions& options, const fs::path& path) {
+  auto close = [](double a, double b) { return std::abs(a - b) <= 1e-6 * std::max({1.0, std::abs(a), std::abs(b)}); };
+  if (map.mode != sequence.mode) {
+    throw InputError(path.string(), fmt::format("is a {} map but the sequence is {}", ToString(map.mode), ToString(sequence.mode)));
+  }
+  const PinholeCamera& a = map.camera;
+  const PinholeCamera& b = sequence.camera;
+  if (!close(a.fx, b.fx) || !close(a.fy, b.fy) || !close(a.cx, b.cx) || !close(a.cy, b.cy) || a.width != b.width || a.height != b.height) {
+    throw InputError(path.string(), fmt::format("was made with camera fx {} fy {} cx {} cy {} ({}x{}) but the sequence's is fx {} fy {} "
+                                                "cx {} cy {} ({}x{})",
+                                                a.fx, a.fy, a.cx, a.cy, a.width, a.height, b.fx, b.fy, b.cx, b.cy, b.width, b.height));
+  }
+  const double baseline = sequence.mode == SensorMode::kStereo ? sequence.baseline : options.tracker.rgbd_virtual_baseline;
+  if (!close(map.baseline, baseline)) {
+    throw InputError(path.string(), fmt::format("was made with baseline {} m but this run uses {} m", map.baseline, baseline));
+  }
+  if (!close(map.scale_factor, options.tracker.features.scale_factor) || map.levels != options.tracker.features.levels) {
+    throw InputError(path.string(), fmt::format("has features on a {}-level pyramid of scale {} but this run uses {} levels of {}",
+                                                map.levels, map.scale_factor, options.tracker.features.levels,
+                                                options.tracker.features.scale_factor));
+  }
+}
+
 }  // namespace
 
 SlamRunResult RunSlam(const SlamRunOptions& options) {
@@ -67,7 +91,17 @@ SlamRunResult RunSlam(const SlamRunOptions& options, std::unique_ptr<Sequence> s
   result.info = sequence->info();
   spdlog::info("SLAM on {} ({} mode{})", result.info.description, ToString(result.info.mode),
                options.slam.deterministic ? ", deterministic" : "");
-  SlamSystem system(result.info, options.slam);
+  std::unique_ptr<SlamSystem> system_holder;
+  if (!options.map.empty()) {
+    LoadedMap loaded = ReadMap(options.map);
+    CheckMapFits(loaded.info, result.info, options.slam, options.map);
+    spdlog::info("relocalising in {} ({} keyframes, {} points)", options.map.string(), loaded.map.keyframes().size(),
+                 loaded.map.points().size());
+    system_holder = std::make_unique<SlamSystem>(result.info, options.slam, std::move(loaded.map));
+  } else {
+    system_holder = std::make_unique<SlamSystem>(result.info, options.slam);
+  }
+  SlamSystem& system = *system_holder;
   std::vector<double> stamps;
   {
     std::unique_ptr<Progress> progress;

@@ -26,6 +26,7 @@ struct SlamRunOptions {
   bool mesh = false;          // --mesh
   double mesh_voxel = 0;      // 0: from the scene (1 cm RGB-D, 2 cm stereo)
   bool progress = true;
+  fs::path map;               // --map: a map.vslam to relocalise in and continue (empty: a new map)
   void Check() const;         // all options
   void CheckOutputs() const;  // all but the sequence's
 };

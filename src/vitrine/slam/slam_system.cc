@@ -102,6 +102,16 @@ SlamSystem::SlamSystem(const SequenceInfo& info, const SlamOptions& options) {
   if (!options.deterministic) impl_->StartThreads();
 }
 
+SlamSystem::SlamSystem(const SequenceInfo& info, const SlamOptions& options, Map prior_map) {
+  options.Check();
+  impl_ = std::make_unique<Impl>(info, options);
+  const int next_keyframe = prior_map.next_keyframe();
+  auto snapshot = impl_->mapper.Adopt(std::move(prior_map));
+  impl_->Receive(snapshot);
+  impl_->tracker.StartInMap(snapshot, next_keyframe);
+  if (!options.deterministic) impl_->StartThreads();
+}
+
 SlamSystem::~SlamSystem() {
   if (impl_) impl_->Stop();
 }

@@ -60,6 +60,8 @@ struct SlamSummary {
 class SlamSystem {
  public:
   SlamSystem(const SequenceInfo& info, const SlamOptions& options);
+  // Continues a reloaded map: frames are first relocalised in it (not a new map).
+  SlamSystem(const SequenceInfo& info, const SlamOptions& options, Map prior_map);
   ~SlamSystem();  // stops the threads
   SlamSystem(const SlamSystem&) = delete;
   SlamSystem& operator=(const SlamSystem&) = delete;

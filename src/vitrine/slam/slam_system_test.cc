@@ -1,24 +1,28 @@
-// End-to-end SLAM on short synthetic sequences rendered here (the renderer's poses are only
-// used to judge): RGB-D and stereo ATE bounds, deterministic mode reproducible bit for bit,
-// threaded mode tracking every frame, RunSlam's trajectory covering every input frame, and
-// the dense map lying on the rendered scene.
+// End-to-end SLAM on short synthetic sequences rendered here through the textured gallery.
+// SLAM never sees the renderer's poses; they only judge the result: RGB-D and stereo ATE
+// bounds (SE(3) alignment, as evo), the deterministic mode reproducible bit for bit, the
+// threaded mode tracking every frame, RunSlam giving every input frame a pose and writing
+// its files, and the dense map lying on the rendered surfaces.
 #include "vitrine/slam/slam_system.h"
 
 #include <gtest/gtest.h>
 
-#include <chrono>
+#include <algorithm>
 #include <cmath>
-#include <cstdio>
+#include <fstream>
+#include <iostream>
 #include <limits>
-#include <unordered_map>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <sstream>
 #include <vector>
 
-#include "vitrine/cloud/backproject.h"
-#include "vitrine/cloud/spatial_hash.h"
+#include "vitrine/cloud/cloud_io.h"
+#include "vitrine/core/file_util.h"
 #include "vitrine/core/image_io.h"
+#include "vitrine/core/trajectory_io.h"
 #include "vitrine/eval/trajectory_metrics.h"
 #include "vitrine/slam/slam_run.h"
-#include "vitrine/slam/dense_mapper.h"
 #include "vitrine/synth/scene.h"
 #include "vitrine/synth/sequence.h"
 #include "vitrine/testing/test_utils.h"
@@ -28,20 +32,25 @@ namespace {
 
 using vitrine::testing::TempDir;
 
-// A short synthetic sequence through the textured gallery, written in the synth layout.
+// ATE bounds: about twice what these sequences measure (see each test).
+constexpr double kRgbdAteBound = 0.010;    // metres
+constexpr double kStereoAteBound = 0.015;  // metres
+
+// A short synthetic sequence (synth layout, as `vitrine synth sequence` writes it): an orbit
+// in the rich-texture gallery, 30 fps, no shadows (faster to render; the texture is the same).
 struct SynthSequence {
   TempDir dir{"vitrine_slam_system"};
   synth::SequenceOptions options;
-  explicit SynthSequence(synth::TrajectoryKind trajectory, bool stereo, int frames = 60, bool shadows = true, int width = 320) {
-    options.render.shadows = shadows;
+  SynthSequence(bool stereo, int frames, int width) {
     options.frames = frames;
     options.width = width;
     options.height = width * 3 / 4;
-    options.focal = width * 0.8;
-    options.trajectory = trajectory;
+    options.focal = 0.8 * width;
+    options.trajectory = synth::TrajectoryKind::kOrbit;
     options.stereo = stereo;
     options.baseline = 0.1;
     options.seed = 3;
+    options.render.shadows = false;
     synth::SceneOptions scene;
     scene.kind = synth::SceneKind::kGallery;
     scene.texture = synth::TextureMode::kRich;
@@ -71,7 +80,8 @@ Loaded Load(const SequenceOptions& options) {
 }
 
 struct SlamOutcome {
-  Trajectory trajectory;
+  std::vector<FrameRecord> records;
+  Trajectory trajectory, keyframes;
   SlamSummary summary;
   cloud::PointCloud dense;
 };
@@ -84,25 +94,24 @@ SlamOutcome RunSystem(const Loaded& in, bool deterministic, bool dense = false) 
   for (const InputFrame& f : in.frames) system.AddFrame(f);
   system.Finish();
   SlamOutcome r;
+  r.records = system.frames();
   r.trajectory = system.FrameTrajectory();
+  r.keyframes = system.KeyframeTrajectory();
   r.summary = system.Summary();
   if (dense) r.dense = system.RefusedDenseCloud(true);
   return r;
 }
 
-eval::TrajectoryEvalResult Evaluate(const SequenceInfo& info, const Trajectory& est) {
+eval::TrajectoryEvalResult Evaluate(const SequenceInfo& info, const Trajectory& est,
+                                    eval::TrajectoryAlignment align = eval::TrajectoryAlignment::kSe3) {
   eval::TrajectoryEvalOptions o;
-  o.align = eval::TrajectoryAlignment::kSe3;
+  o.align = align;
   return eval::EvaluateTrajectory(*info.ground_truth, est, o, "ground truth", "slam");
 }
 
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
-
-// The ATE of a tracker that never moves (every pose the same): after the best translation it is
-// the RMS distance of the true positions from their mean. Umeyama cannot align such a trajectory,
-// so this is computed directly.
+// The ATE of a tracker that never moves (every pose the same): after the best translation it
+// is the RMS distance of the true positions from their mean (Umeyama cannot align a single
+// point, so it is computed directly). A broken tracker scores about this.
 double StandingStillAte(const Trajectory& gt) {
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
   for (const auto& p : gt) mean += p.world_from_camera.translation();
@@ -112,90 +121,64 @@ double StandingStillAte(const Trajectory& gt) {
   return std::sqrt(sum / static_cast<double>(gt.size()));
 }
 
-TEST(SlamExplore, HandheldRgbd) {
-  SynthSequence seq(synth::TrajectoryKind::kHandheld, false, 60, false, 320);
-  Loaded in = Load(seq.Input(SensorMode::kRgbd));
-  SlamOptions o;
-  o.deterministic = true;
-  o.dense_enabled = false;
-  SlamSystem system(in.info, o);
-  for (const InputFrame& f : in.frames) {
-    const FrameRecord& r = system.AddFrame(f);
-    int valid = 0;
-    for (int v = 0; v < f.depth.rows; ++v) for (int u = 0; u < f.depth.cols; ++u) valid += f.depth.at<float>(v, u) > 0 && f.depth.at<float>(v, u) < 6;
-    std::printf("frame %d: %s features %d depth %d inliers %d kf %d ref %d valid-depth px %d\n", r.frame_index, ToString(r.state).c_str(), r.features, r.with_depth, r.inliers, r.keyframe, r.reference_keyframe, valid);
+void ExpectBitIdentical(const SlamOutcome& a, const SlamOutcome& b) {
+  ASSERT_EQ(a.trajectory.size(), b.trajectory.size());
+  for (std::size_t i = 0; i < a.trajectory.size(); ++i) {
+    EXPECT_EQ(a.trajectory[i].timestamp, b.trajectory[i].timestamp) << "frame " << i;
+    EXPECT_TRUE(a.trajectory[i].world_from_camera.matrix() == b.trajectory[i].world_from_camera.matrix())
+        << "frame " << i << ":\n" << a.trajectory[i].world_from_camera.matrix() << "\nvs\n"
+        << b.trajectory[i].world_from_camera.matrix();
   }
-  system.Finish();
-  std::printf("map points %d created %d\n", system.mapper_stats().points, system.mapper_stats().points_created);
-  OrbExtractor ex;
-  for (int i : {0, 5, 9}) {
-    FrameFeatures f = ExtractRgbdFeatures(ex, in.frames[i].image, in.frames[i].depth, in.info.camera, {}, 0.08, 6.0);
-    int close = 0, depth = 0;
-    for (float z : f.depth) close += z > 0 && z < 3.2f, depth += z > 0;
-    std::printf("frame %d: %zu features, %d with depth, %d close (< 3.2 m)\n", i, f.size(), depth, close);
+  ASSERT_EQ(a.keyframes.size(), b.keyframes.size());
+  for (std::size_t i = 0; i < a.keyframes.size(); ++i) {
+    EXPECT_EQ(a.keyframes[i].timestamp, b.keyframes[i].timestamp) << "keyframe " << i;
+    EXPECT_TRUE(a.keyframes[i].world_from_camera.matrix() == b.keyframes[i].world_from_camera.matrix()) << "keyframe " << i;
   }
+  ASSERT_EQ(a.records.size(), b.records.size());
+  for (std::size_t i = 0; i < a.records.size(); ++i) {
+    EXPECT_EQ(a.records[i].state, b.records[i].state) << "frame " << i;
+    EXPECT_EQ(a.records[i].inliers, b.records[i].inliers) << "frame " << i;
+    EXPECT_EQ(a.records[i].keyframe, b.records[i].keyframe) << "frame " << i;
+  }
+  EXPECT_EQ(a.summary.map_points, b.summary.map_points);
 }
 
-TEST(SlamExplore, RenderTime) {
-  for (bool shadows : {true, false}) {
-    for (int width : {320, 256}) {
-      auto t0 = std::chrono::steady_clock::now();
-      SynthSequence seq(synth::TrajectoryKind::kOrbit, false, 30, shadows, width);
-      std::printf("render mono 30 frames shadows %d width %d: %.2f s\n", shadows, width, Seconds(t0));
-    }
-  }
-}
-
-// How far points lie from the rendered surfaces: the smallest depth difference, over the
-// frames that see a point, between the point and the renderer's depth at its pixel.
+// How far points lie from the rendered surfaces: over the frames that see a point, the
+// smallest difference between its depth and the renderer's depth at its pixel.
 class TruthDepth {
  public:
-  explicit TruthDepth(const Loaded& in) : in_(in) {}
-  double Residual(const Eigen::Vector3d& world) const {
+  explicit TruthDepth(const Loaded& rgbd) : in_(rgbd) {
+    for (const auto& p : *rgbd.info.ground_truth) camera_from_world_.push_back(p.world_from_camera.inverse());
+  }
+  // Absolute (metres) or relative (a fraction of the depth) residual.
+  double Residual(const Eigen::Vector3d& world, bool relative) const {
     double best = std::numeric_limits<double>::infinity();
     const PinholeCamera& cam = in_.info.camera;
     for (std::size_t i = 0; i < in_.frames.size(); ++i) {
-      const Eigen::Vector3d p = (*in_.info.ground_truth)[i].world_from_camera.inverse() * world;
+      const Eigen::Vector3d p = camera_from_world_[i] * world;
       if (p.z() < 0.05) continue;
       const Eigen::Vector2d px = cam.Project(p);
-      const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
+      const long u = std::lround(px.x()), v = std::lround(px.y());
       if (u < 0 || v < 0 || u >= cam.width || v >= cam.height) continue;
-      const float d = in_.frames[i].depth.at<float>(v, u);
-      if (d > 0) best = std::min(best, std::abs(p.z() - d));
+      const float d = in_.frames[i].depth.at<float>(static_cast<int>(v), static_cast<int>(u));
+      if (d > 0) best = std::min(best, std::abs(p.z() - d) / (relative ? d : 1.0));
     }
     return best;
   }
-  double FractionWithinRelative(const std::vector<Eigen::Vector3f>& points, double fraction) const {
+  double FractionWithin(const std::vector<Eigen::Vector3f>& points, double tolerance, bool relative) const {
     std::size_t near = 0;
-    for (const auto& p : points) near += RelativeResidual(p.cast<double>()) <= fraction;
-    return points.empty() ? 0 : static_cast<double>(near) / static_cast<double>(points.size());
-  }
-  double RelativeResidual(const Eigen::Vector3d& world) const {
-    double best = std::numeric_limits<double>::infinity();
-    const PinholeCamera& cam = in_.info.camera;
-    for (std::size_t i = 0; i < in_.frames.size(); ++i) {
-      const Eigen::Vector3d p = (*in_.info.ground_truth)[i].world_from_camera.inverse() * world;
-      if (p.z() < 0.05) continue;
-      const Eigen::Vector2d px = cam.Project(p);
-      const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
-      if (u < 0 || v < 0 || u >= cam.width || v >= cam.height) continue;
-      const float d = in_.frames[i].depth.at<float>(v, u);
-      if (d > 0) best = std::min(best, std::abs(p.z() - d) / d);
-    }
-    return best;
-  }
-  // Fraction of `points` within `tolerance` of the rendered surfaces.
-  double FractionWithin(const std::vector<Eigen::Vector3f>& points, double tolerance) const {
-    std::size_t near = 0;
-    for (const auto& p : points) near += Residual(p.cast<double>()) <= tolerance;
+    for (const auto& p : points) near += Residual(p.cast<double>(), relative) <= tolerance;
     return points.empty() ? 0 : static_cast<double>(near) / static_cast<double>(points.size());
   }
 
  private:
   const Loaded& in_;
+  std::vector<Eigen::Isometry3d> camera_from_world_;
 };
 
-// The dense points in the truth's world frame (the trajectory alignment applied).
+// The dense points in the truth's world: SLAM's world is its first camera, so the first
+// frame's true pose takes them there (evo's --align_origin). A position-only (Umeyama) fit of
+// a short arc leaves its rotation about the chord loose by degrees, which at 3 m is centimetres.
 std::vector<Eigen::Vector3f> InTruthFrame(const cloud::PointCloud& dense, const eval::Sim3& alignment) {
   std::vector<Eigen::Vector3f> out;
   out.reserve(dense.size());
@@ -203,111 +186,185 @@ std::vector<Eigen::Vector3f> InTruthFrame(const cloud::PointCloud& dense, const 
   return out;
 }
 
-TEST(SlamExplore, StereoDenseDepth) {
-  for (int width : {320, 256}) {
-    SynthSequence seq(synth::TrajectoryKind::kOrbit, true, 3, false, width);
-    Loaded st = Load(seq.Input(SensorMode::kStereo));
-    Loaded rg = Load(seq.Input(SensorMode::kRgbd));
-    DenseMapper dense(st.info, {});
-    KeyframeImages images;
-    images.color = st.frames[1].image;
-    images.right = st.frames[1].right;
-    cv::Mat depth, color, mask;
-    dense.DepthOf(images, depth, color, mask);
-    const cv::Mat& truth = rg.frames[1].depth;
-    int valid = 0, within2 = 0, within5pc = 0, truth_valid = 0;
-    std::vector<double> errs;
-    for (int v = 0; v < depth.rows; ++v)
-      for (int u = 0; u < depth.cols; ++u) {
-        const float z = depth.at<float>(v, u), t = truth.at<float>(v, u);
-        truth_valid += t > 0;
-        if (!(z > 0) || !(t > 0)) continue;
-        ++valid;
-        within2 += std::abs(z - t) < 0.02;
-        within5pc += std::abs(z - t) < 0.05 * t;
-        errs.push_back(z - t);
-      }
-    std::sort(errs.begin(), errs.end());
-    std::printf("width %d baseline %.3f fx %.1f: valid %d of %d truth, within 2 cm %.3f, within 5%% %.3f, median err %.4f, p10 %.4f p90 %.4f\n", width, st.info.baseline, st.info.camera.fx, valid, truth_valid,
-                double(within2) / valid, double(within5pc) / valid, errs[errs.size() / 2], errs[errs.size() / 10], errs[errs.size() * 9 / 10]);
+std::vector<std::string> DataLines(const fs::path& file) {
+  std::istringstream in(ReadFile(file));
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(in, line);) {
+    if (!line.empty() && line[0] != '#') lines.push_back(line);
+  }
+  return lines;
+}
+
+// ------------------------------------------------------------------------------ SlamSystem
+
+TEST(SlamSystem, RgbdDeterministicRunsAreBitIdenticalAndWithinAteBound) {
+  // Measured: ATE 0.0031 m over a 0.89 m orbit (320x240, 60 frames), every frame tracked.
+  const SynthSequence seq(false, 60, 320);
+  const Loaded in = Load(seq.Input(SensorMode::kRgbd));
+  const SlamOutcome first = RunSystem(in, true);
+  const SlamOutcome second = RunSystem(in, true);
+  ExpectBitIdentical(first, second);
+
+  EXPECT_EQ(first.summary.frames, 60);
+  EXPECT_EQ(first.summary.tracked, 60);
+  EXPECT_EQ(first.summary.lost, 0);
+  EXPECT_GE(first.summary.keyframes, 2);
+  ASSERT_EQ(first.trajectory.size(), 60u);
+  const auto e = Evaluate(in.info, first.trajectory);
+  std::cout << "RGB-D deterministic: ATE " << e.ate.rmse << " m (max " << e.ate.max << ", path " << e.gt_path_length
+            << " m), " << first.summary.keyframes << " keyframes\n";
+  EXPECT_EQ(e.ate.count, 60u);
+  EXPECT_LT(e.ate.rmse, kRgbdAteBound);
+  // The bound is far below what a broken tracker scores.
+  EXPECT_GT(StandingStillAte(*in.info.ground_truth), 20 * kRgbdAteBound);
+}
+
+TEST(SlamSystem, StereoDeterministicRunsAreBitIdenticalAndWithinAteBound) {
+  // Measured: ATE 0.0064 m over a 0.67 m orbit (256x192, 45 frames, 0.1 m baseline).
+  const SynthSequence seq(true, 45, 256);
+  const Loaded in = Load(seq.Input(SensorMode::kStereo));
+  ASSERT_GT(in.info.baseline, 0);
+  const SlamOutcome first = RunSystem(in, true);
+  const SlamOutcome second = RunSystem(in, true);
+  ExpectBitIdentical(first, second);
+
+  EXPECT_EQ(first.summary.tracked, 45);
+  EXPECT_EQ(first.summary.lost, 0);
+  ASSERT_EQ(first.trajectory.size(), 45u);
+  const auto e = Evaluate(in.info, first.trajectory);
+  std::cout << "stereo deterministic: ATE " << e.ate.rmse << " m (max " << e.ate.max << ", path " << e.gt_path_length
+            << " m), " << first.summary.keyframes << " keyframes\n";
+  EXPECT_LT(e.ate.rmse, kStereoAteBound);
+  EXPECT_GT(StandingStillAte(*in.info.ground_truth), 10 * kStereoAteBound);
+}
+
+TEST(SlamSystem, ThreadedRgbdAndStereoTrackEveryFrameWithinAteBound) {
+  // Mapping and dense threads running beside the tracker (dense on: three threads).
+  const SynthSequence seq(true, 45, 256);
+  for (SensorMode mode : {SensorMode::kRgbd, SensorMode::kStereo}) {
+    SCOPED_TRACE(ToString(mode));
+    const Loaded in = Load(seq.Input(mode));
+    const SlamOutcome r = RunSystem(in, false, true);
+    EXPECT_EQ(r.summary.frames, 45);
+    EXPECT_GE(r.summary.tracked, 43) << "threaded tracking should lose at most a frame or two";
+    EXPECT_GE(r.trajectory.size(), 43u);
+    EXPECT_GE(r.summary.dense_keyframes, 1);
+    const auto e = Evaluate(in.info, r.trajectory);
+    std::cout << ToString(mode) << " threaded: ATE " << e.ate.rmse << " m, tracked " << r.summary.tracked << "/"
+              << r.summary.frames << ", " << r.summary.keyframes << " keyframes\n";
+    EXPECT_LT(e.ate.rmse, mode == SensorMode::kRgbd ? kRgbdAteBound : kStereoAteBound);
   }
 }
 
-TEST(SlamExplore, StereoKeyframes) {
-  SynthSequence seq(synth::TrajectoryKind::kOrbit, true, 60, false, 256);
-  Loaded st = Load(seq.Input(SensorMode::kStereo));
-  Loaded rg = Load(seq.Input(SensorMode::kRgbd));
-  SlamOptions o;
-  o.deterministic = true;
-  SlamSystem system(st.info, o);
-  for (const InputFrame& f : st.frames) system.AddFrame(f);
-  system.Finish();
-  auto e = Evaluate(st.info, system.FrameTrajectory());
-  std::printf("ATE %.4f\n", e.ate.rmse);
-  for (auto align : {eval::TrajectoryAlignment::kSim3, eval::TrajectoryAlignment::kOrigin}) {
-    eval::TrajectoryEvalOptions eo;
-    eo.align = align;
-    auto r = eval::EvaluateTrajectory(*st.info.ground_truth, system.FrameTrajectory(), eo, "gt", "est");
-    std::printf("align %s: ATE %.4f scale %.4f rpe rot %.3f deg\n", eval::TrajectoryAlignmentName(align).c_str(), r.ate.rmse, r.alignment.scale, r.rpe_rot_deg.rmse);
+TEST(SlamSystem, DenseMapsLieOnTheRenderedScene) {
+  // Measured (origin alignment): RGB-D 96-100 % of the dense points within 2 cm of the rendered
+  // depth; stereo (S-ELAS at 256 px, 0.1 m baseline: 1 px of disparity is 0.3 m at 2.5 m)
+  // 86 % within 3 % of their depth. Shifted by 5 cm the same clouds score 31 % / 58 %.
+  const SynthSequence seq(true, 45, 256);
+  const Loaded rgbd = Load(seq.Input(SensorMode::kRgbd));
+  const TruthDepth truth(rgbd);
+  for (SensorMode mode : {SensorMode::kRgbd, SensorMode::kStereo}) {
+    SCOPED_TRACE(ToString(mode));
+    const Loaded in = mode == SensorMode::kRgbd ? rgbd : Load(seq.Input(mode));
+    const SlamOutcome r = RunSystem(in, true, true);
+    ASSERT_GT(r.dense.size(), 10000u);
+    const auto origin = Evaluate(in.info, r.trajectory, eval::TrajectoryAlignment::kOrigin);
+    std::vector<Eigen::Vector3f> points = InTruthFrame(r.dense, origin.alignment);
+    // The map spans the room seen, not one spot.
+    cloud::Bounds bounds;
+    for (const auto& p : points) bounds.Add(p);
+    EXPECT_GT((bounds.max - bounds.min).maxCoeff(), 1.5f);
+    const bool relative = mode == SensorMode::kStereo;
+    const double tolerance = relative ? 0.03 : 0.02;
+    const double on_scene = truth.FractionWithin(points, tolerance, relative);
+    std::vector<Eigen::Vector3f> shifted = points;
+    for (auto& p : shifted) p.z() += 0.05f;
+    const double shifted_on_scene = truth.FractionWithin(shifted, tolerance, relative);
+    std::cout << ToString(mode) << " dense: " << r.dense.size() << " points, " << on_scene << " on the scene, "
+              << shifted_on_scene << " when shifted by 5 cm\n";
+    EXPECT_GT(on_scene, relative ? 0.75 : 0.9);
+    EXPECT_LT(shifted_on_scene, on_scene - 0.15) << "the check does not tell a displaced map";
   }
-  const Trajectory kfs = system.KeyframeTrajectory();
-  std::size_t k = 0;
-  TruthDepth truth(rg);
-  system.ForEachKeyframeDepth([&](const Eigen::Isometry3d& pose, const cv::Mat& depth, const cv::Mat&, const cv::Mat&) {
-    const double t = kfs[k++].timestamp;
-    std::size_t i = 0;
-    while (std::abs(rg.frames[i].timestamp - t) > 1e-6) ++i;
-    const cv::Mat& gt = rg.frames[i].depth;
-    int valid = 0, within = 0, close = 0;
-    std::vector<Eigen::Vector3f> pts;
-    for (int v = 0; v < depth.rows; v += 2)
-      for (int u = 0; u < depth.cols; u += 2) {
-        const float z = depth.at<float>(v, u), g = gt.at<float>(v, u);
-        if (!(z > 0.1 && z < 4) || !(g > 0)) continue;
-        ++valid;
-        within += std::abs(z - g) < 0.05 * g;
-        pts.push_back((pose * st.info.camera.Backproject(u, v, z)).cast<float>());
-      }
-    auto aligned = InTruthFrame(cloud::PointCloud{pts, {}, {}}, e.alignment);
-    const Eigen::Isometry3d est = Eigen::Translation3d(e.alignment.translation) * Eigen::Isometry3d(e.alignment.rotation) * pose;
-    const Eigen::Isometry3d& g = (*rg.info.ground_truth)[i].world_from_camera;
-    const Eigen::Isometry3d d = g.inverse() * est;
-    std::printf("kf frame %zu: depth within 5%% %.3f (%d), world within 2 cm %.3f, pose err %.4f m %.3f deg\n", i, double(within) / valid, valid,
-                truth.FractionWithin(aligned, 0.02), d.translation().norm(), Eigen::AngleAxisd(d.linear()).angle() * 180 / M_PI);
-    (void)close;
-  });
 }
 
-TEST(SlamExplore, Measure) {
-  for (int width : {320, 256}) {
-    auto t0 = std::chrono::steady_clock::now();
-    SynthSequence seq(synth::TrajectoryKind::kOrbit, true, 60, false, width);
-    std::printf("render %d: %.2f s\n", width, Seconds(t0));
-    for (SensorMode mode : {SensorMode::kRgbd, SensorMode::kStereo}) {
-      Loaded in = Load(seq.Input(mode));
-      Loaded truth_in = Load(seq.Input(SensorMode::kRgbd));
-      t0 = std::chrono::steady_clock::now();
-      TruthDepth truth(truth_in);
-      std::printf("truth %.2f s\n", Seconds(t0));
-      for (bool det : {true, false}) {
-        t0 = std::chrono::steady_clock::now();
-        SlamOutcome r = RunSystem(in, det, true);
-        const double s = Seconds(t0);
-        auto e = Evaluate(in.info, r.trajectory);
-        eval::TrajectoryEvalOptions eo;
-        eo.align = eval::TrajectoryAlignment::kOrigin;
-        auto origin = eval::EvaluateTrajectory(*in.info.ground_truth, r.trajectory, eo, "gt", "est");
-        auto pts = InTruthFrame(r.dense, origin.alignment);
-        auto shifted = pts;
-        for (auto& p : shifted) p.z() += 0.05f;
-        std::printf("%d %s %s: %.2f s, tracked %d/%d lost %d kf %d, ATE %.5f m max %.5f (path %.2f), still %.3f, origin ATE %.4f, dense %zu: within 1cm %.3f 2cm %.3f shifted5cm 2cm %.3f\n",
-                    width, ToString(mode).c_str(), det ? "det" : "thr", s, r.summary.tracked,
-                    r.summary.frames, r.summary.lost, r.summary.keyframes, e.ate.rmse, e.ate.max, e.gt_path_length, StandingStillAte(*in.info.ground_truth), origin.ate.rmse, r.dense.size(),
-                    truth.FractionWithin(pts, 0.01), truth.FractionWithin(pts, 0.02), truth.FractionWithin(shifted, 0.02));
-        std::printf("    relative 3%%: %.3f shifted %.3f\n", truth.FractionWithinRelative(pts, 0.03), truth.FractionWithinRelative(shifted, 0.03));
-      }
-    }
+// ------------------------------------------------------------------------------ RunSlam
+
+TEST(CompleteTrajectory, FillsLeadingAndUntrackedFramesFromTheirNeighbours) {
+  auto at = [](double x) {
+    Eigen::Isometry3d p = Eigen::Isometry3d::Identity();
+    p.translation() = Eigen::Vector3d(x, 0, 0);
+    return p;
+  };
+  // Frames 0 and 1 before initialisation, 4 and 5 untracked.
+  const std::vector<double> stamps = {0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6};
+  const Trajectory tracked = {{0.2, at(2)}, {0.3, at(3)}, {0.6, at(6)}};
+  const Trajectory full = CompleteTrajectory(stamps, tracked);
+  ASSERT_EQ(full.size(), stamps.size());
+  const std::vector<double> expected_x = {2, 2, 2, 3, 3, 3, 6};
+  for (std::size_t i = 0; i < stamps.size(); ++i) {
+    EXPECT_EQ(full[i].timestamp, stamps[i]);
+    EXPECT_EQ(full[i].world_from_camera.translation().x(), expected_x[i]) << "frame " << i;
   }
+  EXPECT_TRUE(CompleteTrajectory(stamps, {}).empty());
+  EXPECT_TRUE(CompleteTrajectory({}, tracked).empty());
+}
+
+TEST(RunSlam, EveryInputFrameGetsAPoseAndTheDocumentedFilesAreWritten) {
+  // Frames the tracker cannot use (a featureless grey image) at the start and in the middle:
+  // trajectory.txt still has one line per input frame, with the input's timestamps.
+  const SynthSequence seq(false, 40, 256);
+  const std::vector<std::string> rgb = DataLines(seq.dir / "rgb.txt");
+  ASSERT_EQ(rgb.size(), 40u);
+  const PinholeCamera camera = synth::SequenceCamera(seq.options);
+  const cv::Mat grey(camera.height, camera.width, CV_8UC3, cv::Scalar(128, 128, 128));
+  for (std::size_t i : {0u, 20u, 21u}) WriteImage(seq.dir / rgb[i].substr(rgb[i].find(' ') + 1), grey);
+
+  TempDir out("vitrine_slam_run");
+  SlamRunOptions o;
+  o.sequence = seq.Input(SensorMode::kRgbd);
+  o.output = out.path();
+  o.slam.deterministic = true;
+  o.mesh = true;
+  o.mesh_voxel = 0.02;
+  o.progress = false;
+  const SlamRunResult r = RunSlam(o);
+
+  EXPECT_EQ(r.summary.frames, 40);
+  EXPECT_LE(r.summary.tracked, 37);  // the grey frames are not tracked
+  EXPECT_GE(r.summary.tracked, 35);
+  const Trajectory written = ReadTumTrajectory(out / "trajectory.txt");
+  ASSERT_EQ(written.size(), 40u);
+  ASSERT_EQ(r.trajectory.size(), 40u);
+  for (std::size_t i = 0; i < 40; ++i) {
+    EXPECT_NEAR(written[i].timestamp, (*r.info.ground_truth)[i].timestamp, 1e-6) << "frame " << i;
+    EXPECT_TRUE(written[i].world_from_camera.isApprox(r.trajectory[i].world_from_camera, 1e-5)) << "frame " << i;
+  }
+  // The grey first frame has no pose of its own: it takes the first tracked one.
+  EXPECT_TRUE(written[0].world_from_camera.isApprox(written[1].world_from_camera, 1e-6));
+  ASSERT_TRUE(r.evaluation.has_value());
+  std::cout << "RunSlam with three grey frames: ATE " << r.evaluation->ate.rmse << " m, tracked " << r.summary.tracked
+            << "/40\n";
+  EXPECT_EQ(r.evaluation->ate.count, 40u);
+  EXPECT_LT(r.evaluation->ate.rmse, 2 * kRgbdAteBound);
+
+  const Trajectory keyframes = ReadTumTrajectory(out / "keyframes.txt");
+  EXPECT_EQ(static_cast<int>(keyframes.size()), r.summary.keyframes);
+  EXPECT_GE(keyframes.size(), 1u);
+  for (const char* name : {"map.vslam", "dense_map.ply", "dense_map.glb", "mesh.ply", "mesh.glb", "trajectory.png"}) {
+    EXPECT_TRUE(fs::is_regular_file(out / name)) << name;
+    EXPECT_GT(fs::file_size(out / name), 100u) << name;
+  }
+  EXPECT_EQ(cloud::ReadCloudFile(out / "dense_map.ply").size(), r.dense_points);
+  EXPECT_GT(r.dense_points, 10000u);
+  EXPECT_GT(r.mesh_triangles, 1000u);
+  const cv::Mat plot = ReadImage(out / "trajectory.png");
+  EXPECT_GT(plot.cols, 100);
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(out / "summary.json"));
+  EXPECT_EQ(summary["frames"].get<int>(), 40);
+  EXPECT_EQ(summary["tracked"].get<int>(), r.summary.tracked);
+  EXPECT_NEAR(summary["ate_rmse_m"].get<double>(), r.evaluation->ate.rmse, 1e-12);
+  EXPECT_EQ(summary["dense_points"].get<std::size_t>(), r.dense_points);
+  EXPECT_NE(FormatSlamSummary(r).find("ATE"), std::string::npos);
 }
 
 }  // namespace

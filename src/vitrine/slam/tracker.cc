@@ -76,6 +76,7 @@ struct Tracker::Impl {
   Eigen::Isometry3d velocity = Eigen::Isometry3d::Identity();
   bool has_velocity = false;
   int next_keyframe_id = 0, last_keyframe_id = -1, last_keyframe_frame = -1;
+  int reference_keyframe = -1;  // frames are kept relative to it (the newest keyframe, or the one relocalised against)
   int last_relocalisation_frame = -1000;
   int lost_since = -1;
   bool wide_search = false;
@@ -345,6 +346,14 @@ Tracker::Tracker(const SequenceInfo& info, const TrackerOptions& options) {
 }
 Tracker::~Tracker() = default;
 
+void Tracker::StartInMap(std::shared_ptr<const LocalMapSnapshot> whole_map, int next_keyframe_id) {
+  Impl& s = *impl_;
+  s.map = std::move(whole_map);
+  s.state = TrackState::kLost;
+  s.next_keyframe_id = next_keyframe_id;
+  s.last_keyframe_id = next_keyframe_id - 1;  // the map's newest: nothing of this run is pending
+}
+
 void Tracker::SetLocalMap(std::shared_ptr<const LocalMapSnapshot> snapshot) {
   Impl& s = *impl_;
   s.map = std::move(snapshot);
@@ -439,6 +448,7 @@ TrackResult Tracker::Track(const InputFrame& frame, std::optional<KeyframeMessag
           ok = true;
           pose = candidate;
           s.last_relocalisation_frame = frame.index;
+          s.reference_keyframe = view.id;
           result.relocalised = s.state == TrackState::kLost;
           break;
         }
@@ -461,13 +471,13 @@ TrackResult Tracker::Track(const InputFrame& frame, std::optional<KeyframeMessag
       if (s.state != TrackState::kLost) s.lost_since = frame.index;
       s.state = TrackState::kLost;
       // The motion model carries the pose through a short loss (a car, a walking visitor).
-      if (s.has_velocity && frame.index - s.lost_since <= 15) {
+      if (s.last && s.has_velocity && frame.index - s.lost_since <= 15) {
         s.last->camera_from_world = s.velocity * s.last->camera_from_world;
         std::fill(s.last->has_world.begin(), s.last->has_world.end(), 0);
       } else {
         s.has_velocity = false;
       }
-      pose = s.last->camera_from_world;
+      pose = s.last ? s.last->camera_from_world : Eigen::Isometry3d::Identity();
     }
   }
 
@@ -502,6 +512,7 @@ TrackResult Tracker::Track(const InputFrame& frame, std::optional<KeyframeMessag
       s.visible.clear();
       s.found.clear();
       s.last_keyframe_id = message.id;
+      s.reference_keyframe = message.id;
       s.last_keyframe_frame = frame.index;
       result.keyframe = true;
       if (keyframe) *keyframe = std::move(message);
@@ -527,7 +538,7 @@ TrackResult Tracker::Track(const InputFrame& frame, std::optional<KeyframeMessag
     }
     s.last = std::move(lf);
   }
-  result.reference_keyframe = s.last_keyframe_id;
+  result.reference_keyframe = s.reference_keyframe;
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
 }

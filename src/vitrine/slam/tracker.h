@@ -58,6 +58,9 @@ class Tracker {
   TrackResult Track(const InputFrame& frame, std::optional<KeyframeMessage>* keyframe);
   // The newest local map from the mapper.
   void SetLocalMap(std::shared_ptr<const LocalMapSnapshot> snapshot);
+  // Starts in a known map (reloaded): no new map is initialised; every frame is relocalised
+  // against the map's keyframes until one fits. Keyframe ids continue from `next_keyframe_id`.
+  void StartInMap(std::shared_ptr<const LocalMapSnapshot> whole_map, int next_keyframe_id);
   // True while the tracker waits for the snapshot holding its newest keyframe.
   bool WaitingForMap() const;
   const ScalePyramid& pyramid() const;
