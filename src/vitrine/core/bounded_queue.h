@@ -66,6 +66,7 @@ class Mailbox {
  public:
   void Put(T value) {
     std::lock_guard lock(mutex_);
+    if (closed_) return;
     value_ = std::move(value);
     changed_.notify_all();
   }

@@ -305,7 +305,12 @@ struct LocalMapper::Impl {
         tp.normal = mp->normal;
         tp.min_distance = mp->min_distance;
         tp.max_distance = mp->max_distance;
-        tp.observations = static_cast<int>(mp->observations.size());
+        // ORB-SLAM's count: an observation with depth (stereo / RGB-D) counts twice.
+        tp.observations = 0;
+        for (const auto& [observer, keypoint] : mp->observations) {
+          const Keyframe* o = map.FindKeyframe(observer);
+          tp.observations += o && std::isfinite(o->features->right_u[static_cast<std::size_t>(keypoint)]) ? 2 : 1;
+        }
         snap->index_of[p] = static_cast<int>(snap->points.size());
         snap->points.push_back(tp);
       }

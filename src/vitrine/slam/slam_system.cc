@@ -1,6 +1,7 @@
 #include "vitrine/slam/slam_system.h"
 
 #include <algorithm>
+#include <atomic>
 #include <exception>
 #include <thread>
 #include <unordered_map>
@@ -33,6 +34,7 @@ struct SlamSystem::Impl {
   Mailbox<std::shared_ptr<const LocalMapSnapshot>> snapshots;
   std::thread mapper_thread, dense_thread;
   std::exception_ptr mapper_error, dense_error;
+  std::atomic<bool> mapper_failed{false};  // set (release) after mapper_error is written
   bool finished = false;
   std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
   double wall_seconds = 0;
@@ -61,7 +63,10 @@ struct SlamSystem::Impl {
         }
       } catch (...) {
         mapper_error = std::current_exception();
+        mapper_failed.store(true, std::memory_order_release);
       }
+      // Whatever ended the loop: nobody waits on the mapper any more.
+      keyframes.Close();
       snapshots.Close();
       dense_frames.Close();
     });
@@ -119,7 +124,7 @@ SlamSystem::~SlamSystem() {
 const FrameRecord& SlamSystem::AddFrame(const InputFrame& frame) {
   Impl& s = *impl_;
   if (s.finished) throw std::logic_error("SlamSystem::AddFrame after Finish");
-  if (s.mapper_error) std::rethrow_exception(s.mapper_error);
+  if (s.mapper_failed.load(std::memory_order_acquire)) std::rethrow_exception(s.mapper_error);
   if (!s.options.deterministic) {
     if (auto snapshot = s.snapshots.Take()) s.Receive(*snapshot);
     // The tracker runs ahead of the mapper only while it still tracks the map it has well:
@@ -133,7 +138,7 @@ const FrameRecord& SlamSystem::AddFrame(const InputFrame& frame) {
           if (!snapshot) break;  // the mapper stopped (its error is rethrown below)
           s.Receive(*snapshot);
         }
-        if (s.mapper_error) std::rethrow_exception(s.mapper_error);
+        if (s.mapper_failed.load(std::memory_order_acquire)) std::rethrow_exception(s.mapper_error);
       }
     }
   }
@@ -164,7 +169,9 @@ const FrameRecord& SlamSystem::AddFrame(const InputFrame& frame) {
       s.Receive(snapshot);
       if (s.dense) s.dense->Add(s.ToDense(snapshot, *keyframe));
     } else {
-      s.keyframes.Push(std::move(*keyframe));
+      if (!s.keyframes.Push(std::move(*keyframe)) && s.mapper_failed.load(std::memory_order_acquire)) {
+        std::rethrow_exception(s.mapper_error);
+      }
     }
   }
   s.records.push_back(record);
@@ -172,7 +179,7 @@ const FrameRecord& SlamSystem::AddFrame(const InputFrame& frame) {
 }
 
 void SlamSystem::Finish() {
-  impl_->Stop();
+  impl_->Stop();  // joins the threads: their errors are visible now
   if (impl_->mapper_error) std::rethrow_exception(impl_->mapper_error);
   if (impl_->dense_error) std::rethrow_exception(impl_->dense_error);
 }

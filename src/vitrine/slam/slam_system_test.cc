@@ -9,7 +9,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 #include <iostream>
 #include <limits>
 #include <nlohmann/json.hpp>
@@ -32,7 +31,7 @@ namespace {
 
 using vitrine::testing::TempDir;
 
-// ATE bounds: about twice what these sequences measure (see each test).
+// ATE bounds: two to three times what these sequences measure (see each test).
 constexpr double kRgbdAteBound = 0.010;    // metres
 constexpr double kStereoAteBound = 0.015;  // metres
 
@@ -198,7 +197,8 @@ std::vector<std::string> DataLines(const fs::path& file) {
 // ------------------------------------------------------------------------------ SlamSystem
 
 TEST(SlamSystem, RgbdDeterministicRunsAreBitIdenticalAndWithinAteBound) {
-  // Measured: ATE 0.0031 m over a 0.89 m orbit (320x240, 60 frames), every frame tracked.
+  // Measured: ATE 0.0031-0.0033 m over a 0.89 m orbit (320x240, 60 frames), every frame tracked;
+  // a tracker that never moved would score 0.26 m.
   const SynthSequence seq(false, 60, 320);
   const Loaded in = Load(seq.Input(SensorMode::kRgbd));
   const SlamOutcome first = RunSystem(in, true);
@@ -220,7 +220,7 @@ TEST(SlamSystem, RgbdDeterministicRunsAreBitIdenticalAndWithinAteBound) {
 }
 
 TEST(SlamSystem, StereoDeterministicRunsAreBitIdenticalAndWithinAteBound) {
-  // Measured: ATE 0.0064 m over a 0.67 m orbit (256x192, 45 frames, 0.1 m baseline).
+  // Measured: ATE 0.0056 m over a 0.66 m orbit (256x192, 45 frames, 0.1 m baseline).
   const SynthSequence seq(true, 45, 256);
   const Loaded in = Load(seq.Input(SensorMode::kStereo));
   ASSERT_GT(in.info.baseline, 0);
@@ -239,7 +239,8 @@ TEST(SlamSystem, StereoDeterministicRunsAreBitIdenticalAndWithinAteBound) {
 }
 
 TEST(SlamSystem, ThreadedRgbdAndStereoTrackEveryFrameWithinAteBound) {
-  // Mapping and dense threads running beside the tracker (dense on: three threads).
+  // Mapping and dense threads running beside the tracker (dense on: three threads). Measured:
+  // RGB-D 0.0042-0.0048 m, stereo 0.0053-0.0060 m over five runs, every frame tracked.
   const SynthSequence seq(true, 45, 256);
   for (SensorMode mode : {SensorMode::kRgbd, SensorMode::kStereo}) {
     SCOPED_TRACE(ToString(mode));

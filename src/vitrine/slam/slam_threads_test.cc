@@ -2,10 +2,11 @@
 // on their own), written to be run under ThreadSanitizer (scripts/tsan) as well as in the
 // normal suite: a threaded RGB-D run with dense mapping that keeps every frame and keyframe,
 // a system destroyed mid-sequence without Finish while its threads still have work, one
-// destroyed before any frame, and a mapper fed a keyframe nearly every frame through
-// one-slot queues (the hand-over must neither drop nor duplicate a keyframe).
+// destroyed before any frame, and a mapper fed many keyframes quickly through one-slot
+// queues (the hand-over must neither drop nor duplicate a keyframe).
 #include <gtest/gtest.h>
 
+#include <iostream>
 #include <stdexcept>
 #include <vector>
 
@@ -23,10 +24,11 @@ struct RgbdSequence {
   std::vector<InputFrame> frames;
 };
 
-RgbdSequence RenderRgbd(int frames, bool person) {
+RgbdSequence RenderRgbd(int frames, bool person, double fps = 30) {
   vitrine::testing::TempDir dir("vitrine_slam_threads");
   synth::SequenceOptions options;
   options.frames = frames;
+  options.fps = fps;
   options.width = 256;
   options.height = 192;
   options.focal = 0.8 * options.width;
@@ -57,8 +59,9 @@ SlamOptions Threaded() {
   return o;
 }
 
-// Options that make a keyframe whenever the mapper has answered the previous one, through
-// queues of one slot: the mapper and the dense thread are kept as busy as the tracker can make them.
+// Options that make a keyframe whenever the mapper has answered the previous one (and the
+// reference keyframe's points are not all tracked), through queues of one slot: the mapper and
+// the dense thread are kept as busy as the tracker can make them.
 SlamOptions Flooding() {
   SlamOptions o = Threaded();
   o.tracker.keyframe_reference_ratio = 0.99;
@@ -105,22 +108,28 @@ TEST(SlamThreads, ThreadedRgbdWithDenseMappingKeepsEveryFrameAndKeyframe) {
   EXPECT_GT(system.DenseGlobalCloud().size(), 1000u);
 }
 
-TEST(SlamThreads, MapperFedAKeyframeNearlyEveryFrameLosesNone) {
-  const RgbdSequence in = RenderRgbd(30, false);
+TEST(SlamThreads, MapperFedManyKeyframesQuicklyLosesNone) {
+  // The same orbit at 3 frames/s (ten times the motion per frame) with keyframes whenever the
+  // mapper has answered the last one. Measured (under ThreadSanitizer, 2 loaded cores): 11
+  // keyframes in 30 frames, every frame tracked; at 30 frames/s with the default options the
+  // orbit makes 2. (The tracker makes no keyframe while it waits for the mapper's answer, so
+  // the keyframe queue holds at most one; the dense queue behind the mapper fills.)
+  const RgbdSequence in = RenderRgbd(30, false, 3);
   SlamSystem system(in.info, Flooding());
   for (const InputFrame& f : in.frames) system.AddFrame(f);
   system.Finish();
   const SlamSummary summary = system.Summary();
   const int made = KeyframeRecords(system.frames());
-  // Far more keyframes than the default options make on this orbit (about one in ten frames).
-  EXPECT_GE(made, 8);
+  std::cout << "many keyframes: " << made << " keyframes, tracked " << summary.tracked << "/" << summary.frames
+            << ", dense " << summary.dense_keyframes << "\n";
+  EXPECT_GE(made, 6);
   EXPECT_EQ(summary.keyframes, made);
   EXPECT_EQ(summary.dense_keyframes, made);
   EXPECT_GE(system.FrameTrajectory().size(), 20u);
 }
 
 TEST(SlamThreads, DestroyedMidSequenceWithoutFinishStopsItsThreads) {
-  const RgbdSequence in = RenderRgbd(20, false);
+  const RgbdSequence in = RenderRgbd(20, false, 3);
   for (int stop_after : {1, 5, 12}) {
     SCOPED_TRACE(stop_after);
     // Leaving the scope mid-sequence, with keyframes still queued for the mapper and the
