@@ -74,8 +74,13 @@ TEST_F(Relocalise, SecondRunFindsItselfInTheFirstRunsMap) {
   EXPECT_LT(Eigen::AngleAxisd(a.linear().transpose() * b.linear()).angle(), 2.0 * M_PI / 180);
   // A new map would start at the identity: the first run's frame 20 is far from it.
   EXPECT_GT(a.translation().norm() + Eigen::AngleAxisd(a.linear()).angle(), 0.1);
-  // The continued map holds the old keyframes and new ones.
-  EXPECT_GT(second.summary.keyframes, first.summary.keyframes);
+  // The second run continued the first run's map (a new map would start with a keyframe at
+  // the second run's first frame, 2 s in): its map file still holds the first keyframe, at 0 s.
+  EXPECT_GE(second.summary.keyframes, first.summary.keyframes);
+  const LoadedMap continued = ReadMap(dir_->path() / "second" / "map.vslam");
+  ASSERT_TRUE(continued.map.keyframes().count(0));
+  EXPECT_NEAR(continued.map.keyframes().at(0).timestamp, 0.0, 1e-9);
+  EXPECT_EQ(continued.map.keyframes().size(), static_cast<std::size_t>(second.summary.keyframes));
 }
 
 TEST_F(Relocalise, MapOfAnotherCameraIsRefusedNamingIt) {
