@@ -28,6 +28,7 @@ namespace slam = vitrine::slam;
 using Clock = std::chrono::steady_clock;
 
 struct Row {
+  Row(std::string n) : name(std::move(n)) {}  // NOLINT: rows are listed by name
   std::string name;
   std::vector<double> ate, ms, cpu_ms, track_ms;
   int lost = 0, frames = 0;
@@ -46,6 +47,18 @@ double Ate(const slam::SequenceInfo& info, const Trajectory& est) {
   return vitrine::eval::EvaluateTrajectory(*info.ground_truth, est, o, "gt", "est").ate.rmse;
 }
 
+// Median tracking time of the frames, wall and process CPU time per frame since t0 / cpu0.
+void RecordTimes(Row& row, std::vector<double> track_ms, Clock::time_point t0, double cpu0) {
+  const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+  const double cpu = vitrine::ProcessCpuSeconds() - cpu0;
+  const std::size_t n = track_ms.size();
+  std::sort(track_ms.begin(), track_ms.end());
+  row.track_ms.push_back(track_ms[n / 2]);
+  row.ms.push_back(wall * 1e3 / n);
+  row.cpu_ms.push_back(cpu * 1e3 / n);
+  row.frames = static_cast<int>(n);
+}
+
 void RunVitrine(const slam::SequenceInfo& info, const std::vector<slam::InputFrame>& frames, bool deterministic, Row& row) {
   slam::SlamOptions options;
   options.deterministic = deterministic;
@@ -60,13 +73,7 @@ void RunVitrine(const slam::SequenceInfo& info, const std::vector<slam::InputFra
     row.lost += r.state == slam::TrackState::kLost;
   }
   system.Finish();
-  const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
-  const double cpu = vitrine::ProcessCpuSeconds() - cpu0;
-  std::sort(track.begin(), track.end());
-  row.track_ms.push_back(track[track.size() / 2]);
-  row.ms.push_back(wall * 1e3 / frames.size());
-  row.cpu_ms.push_back(cpu * 1e3 / frames.size());
-  row.frames = static_cast<int>(frames.size());
+  RecordTimes(row, track, t0, cpu0);
   // Every frame gets a pose (as trajectory.txt does).
   Trajectory est = system.FrameTrajectory();
   row.ate.push_back(Ate(info, est));
@@ -107,13 +114,7 @@ void RunOpenCv(const slam::SequenceInfo& info, const std::vector<slam::InputFram
     prev_depth = depth;
     track.push_back(std::chrono::duration<double>(Clock::now() - s).count() * 1e3);
   }
-  const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
-  const double cpu = vitrine::ProcessCpuSeconds() - cpu0;
-  std::sort(track.begin(), track.end());
-  row.track_ms.push_back(track[track.size() / 2]);
-  row.ms.push_back(wall * 1e3 / frames.size());
-  row.cpu_ms.push_back(cpu * 1e3 / frames.size());
-  row.frames = static_cast<int>(frames.size());
+  RecordTimes(row, track, t0, cpu0);
   row.ate.push_back(Ate(info, est));
 }
 

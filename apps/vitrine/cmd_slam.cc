@@ -42,9 +42,9 @@ void Run(const SlamArgs& a) {
   o.sequence.associations = a.associations;
   o.sequence.calibration = a.calib;
   if (!a.intrinsics.empty()) {
-    const auto n = SplitList(a.intrinsics).size();
-    if (n != 4 && n != 8 && n != 9) throw OptionsError("--intrinsics needs fx,fy,cx,cy[,k1,k2,p1,p2[,k3]]");
-    o.sequence.intrinsics = ParseNumbers(a.intrinsics, "--intrinsics", n, "fx,fy,cx,cy[,k1,k2,p1,p2[,k3]]");
+    // The count (4, 8 or 9) is checked by SequenceOptions::Check.
+    o.sequence.intrinsics =
+        ParseNumbers(a.intrinsics, "--intrinsics", SplitList(a.intrinsics).size(), "fx,fy,cx,cy[,k1,k2,p1,p2[,k3]]");
   }
   o.sequence.depth_scale = a.depth_scale;
   o.sequence.first_frame = a.first_frame;

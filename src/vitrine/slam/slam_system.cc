@@ -6,6 +6,7 @@
 #include <thread>
 #include <unordered_map>
 
+#include "vitrine/cloud/backproject.h"
 #include "vitrine/core/bounded_queue.h"
 #include "vitrine/core/error.h"
 
@@ -240,27 +241,15 @@ cloud::PointCloud SlamSystem::RefusedDenseCloud(bool local_resolution) const {
   cloud::VoxelMap voxels(local_resolution ? opts.local : opts.global);
   const PinholeCamera& camera = impl_->info.camera;
   const int stride = local_resolution ? opts.stride : opts.stride * opts.global_stride;
+  cloud::BackprojectOptions backproject;
+  backproject.min_depth = opts.min_depth;
+  backproject.max_depth = opts.max_depth;
+  backproject.stride = stride;
+  cloud::PointCloud frame_points;
   ForEachKeyframeDepth([&](const Eigen::Isometry3d& world_from_camera, const cv::Mat& depth, const cv::Mat& color,
                            const cv::Mat& mask) {
-    std::vector<Eigen::Vector3f> points;
-    std::vector<cloud::Rgb> colors;
-    for (int v = 0; v < depth.rows; v += stride) {
-      const float* d = depth.ptr<float>(v);
-      for (int u = 0; u < depth.cols; u += stride) {
-        const float z = d[u];
-        if (!(z >= opts.min_depth && z <= opts.max_depth)) continue;
-        if (!mask.empty() && mask.at<unsigned char>(v, u) == 0) continue;
-        points.push_back((world_from_camera * camera.Backproject(u, v, z)).cast<float>());
-        if (color.type() == CV_8UC3) {
-          const cv::Vec3b c = color.at<cv::Vec3b>(v, u);
-          colors.push_back({c[2], c[1], c[0]});
-        } else {
-          const unsigned char g = color.at<unsigned char>(v, u);
-          colors.push_back({g, g, g});
-        }
-      }
-    }
-    voxels.Insert(points, colors);
+    cloud::DepthToCloudInto(depth, color, camera, backproject, mask, world_from_camera, frame_points);
+    voxels.Insert(frame_points.points, frame_points.colors);
     if (opts.carve_free_space) voxels.CarveFreeSpace(depth, camera, world_from_camera, mask, true);
   });
   return voxels.ToPointCloud();

@@ -106,22 +106,12 @@ struct Tracker::Impl {
                                                                      info.distortion, baseline, options.max_rgbd_depth));
   }
 
-  // Observations of the matched keypoints for pose optimisation.
-  void Optimise(const FrameFeatures& f, const std::vector<Eigen::Vector3d>& world, std::vector<int>& keypoints,
-                Eigen::Isometry3d& pose, int& inliers) {
+  // Pose-only optimisation of `pose` (in place) over matched keypoints and their world points.
+  PoseOnlyReport OptimiseMatches(const FrameFeatures& f, const std::vector<int>& keypoints,
+                                 const std::vector<Eigen::Vector3d>& world, Eigen::Isometry3d& pose) const {
     std::vector<Observation> obs(keypoints.size());
-    for (std::size_t i = 0; i < keypoints.size(); ++i) {
-      const int k = keypoints[i];
-      obs[i] = model.Make(f, k, 0, static_cast<int>(i));
-    }
-    const PoseOnlyReport report = OptimisePose(pose, world, obs, info.camera, baseline);
-    inliers = report.inliers;
-    std::vector<int> kept;
-    std::vector<Eigen::Vector3d> kept_world;
-    for (std::size_t i = 0; i < keypoints.size(); ++i) {
-      if (report.inlier[i]) kept.push_back(keypoints[i]);
-    }
-    keypoints.swap(kept);
+    for (std::size_t i = 0; i < keypoints.size(); ++i) obs[i] = model.Make(f, keypoints[i], 0, static_cast<int>(i));
+    return OptimisePose(pose, world, obs, info.camera, baseline);
   }
 
   // Matches the last frame's 3D keypoints into the frame (motion model).
@@ -159,23 +149,16 @@ struct Tracker::Impl {
       }
       if (keypoints.size() < 10) return 0;
       // Optimise over all the matches, then keep the inliers.
-      std::vector<Observation> obs(keypoints.size());
-      for (std::size_t i = 0; i < keypoints.size(); ++i) {
-        const int k = keypoints[i];
-        obs[i] = model.Make(f, k, 0, static_cast<int>(i));
-      }
       Eigen::Isometry3d candidate_pose = pose;
-      const PoseOnlyReport report = OptimisePose(candidate_pose, world, obs, info.camera, baseline);
+      const PoseOnlyReport report = OptimiseMatches(f, keypoints, world, candidate_pose);
       if (report.inliers < 10) return 0;
       pose = candidate_pose;
-      int with_map = 0;
       for (std::size_t i = 0; i < keypoints.size(); ++i) {
         if (!report.inlier[i]) continue;
         const int k = keypoints[i];
         matched[k] = 1;
         match_world[k] = world[i];
         match_point[k] = lf.point_ids[sources[i]];
-        if (match_point[k] >= 0) ++with_map;
       }
       return report.inliers;
     }
@@ -209,12 +192,7 @@ struct Tracker::Impl {
     const auto solved = SolvePnpRansac(world, pixels, info.camera, pnp);
     if (!solved) return false;
     Eigen::Isometry3d candidate = solved->camera_from_world;
-    std::vector<Observation> obs(keypoints.size());
-    for (std::size_t i = 0; i < keypoints.size(); ++i) {
-      const int k = keypoints[i];
-      obs[i] = model.Make(f, k, 0, static_cast<int>(i));
-    }
-    const PoseOnlyReport report = OptimisePose(candidate, world, obs, info.camera, baseline);
+    const PoseOnlyReport report = OptimiseMatches(f, keypoints, world, candidate);
     if (report.inliers < 15) return false;
     pose = candidate;
     for (std::size_t i = 0; i < keypoints.size(); ++i) {
@@ -285,13 +263,8 @@ struct Tracker::Impl {
       if (matched[k]) keypoints.push_back(static_cast<int>(k)), world.push_back(match_world[k]);
     }
     if (keypoints.size() < 10) return 0;
-    std::vector<Observation> obs(keypoints.size());
-    for (std::size_t i = 0; i < keypoints.size(); ++i) {
-      const int k = keypoints[i];
-      obs[i] = model.Make(f, k, 0, static_cast<int>(i));
-    }
     Eigen::Isometry3d candidate = pose;
-    const PoseOnlyReport report = OptimisePose(candidate, world, obs, info.camera, baseline);
+    const PoseOnlyReport report = OptimiseMatches(f, keypoints, world, candidate);
     int map_inliers = 0;
     for (std::size_t i = 0; i < keypoints.size(); ++i) {
       const int k = keypoints[i];
@@ -332,11 +305,12 @@ struct Tracker::Impl {
     }
     const bool need_close = tracked_close < 100 && untracked_close > 70;
     const double ratio = keyframes < 2 ? 0.4 : options.keyframe_reference_ratio;
-    const bool c1a = frame_index - last_keyframe_frame >= max_frames;
-    const bool c1b = true;  // the mapper accepts keyframes (it is idle or queues them)
-    const bool c1c = map_inliers < 0.25 * reference_matches || need_close;
-    const bool c2 = (map_inliers < ratio * reference_matches || need_close) && map_inliers > 15;
-    return (c1a || c1b || c1c) && c2;
+    // ORB-SLAM's condition 2 (tracking weaker than the reference keyframe's, or close points
+    // untracked), or a keyframe due after max_frames (the option's "at least one a second").
+    // ORB-SLAM's condition 1 (due, mapper idle, or tracking weak) always holds here: the mapper
+    // queues keyframes, and a waiting tracker made none (above).
+    const bool due = frame_index - last_keyframe_frame >= max_frames;
+    return (map_inliers < ratio * reference_matches || need_close || due) && map_inliers > 15;
   }
 };
 
